@@ -1,0 +1,2 @@
+# Zero motion: every estimated pose equals the first GT pose. The trivial reference row of every table.
+name: static

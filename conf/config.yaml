@@ -1,0 +1,22 @@
+# Entry config. The defaults order sets precedence: the method preset comes after the switch groups so it
+# can set them; command-line group choices (loss=l1 …) still win over the preset.
+defaults:
+  - rawslam_schema
+  - loss: l1
+  - param: linear
+  - weighting: none
+  - bitdepth: "16"
+  - backbone: monogs
+  - scene: synthetic/standard
+  - method: ours_hdr
+  - debug: null
+  - _self_
+
+hydra:
+  job:
+    chdir: false  # relative paths and sqlite:///mlflow.db resolve against the launch directory
+  run:
+    dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}
+  sweep:
+    dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
+    subdir: ${hydra.job.num}

@@ -1,0 +1,4 @@
+defaults:
+  - loss_schema
+
+name: reinhard

@@ -1,0 +1,4 @@
+defaults:
+  - param_schema
+
+name: mlp

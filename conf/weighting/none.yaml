@@ -1,0 +1,4 @@
+defaults:
+  - weighting_schema
+
+name: none

@@ -1,0 +1,212 @@
+"""Typed config schemas, registered in Hydra's ConfigStore.
+
+The YAML files under ``conf/`` fill these schemas, so a misspelt key or an invalid value (an unknown loss, a
+bit depth of 12, a rasterizer that does not exist) fails at compose time with OmegaConf's message naming the
+full key and the allowed values. Enums hold the closed vocabularies; records store their ``.value`` strings.
+"""
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from enum import Enum
+from pathlib import Path
+from typing import Any, List, Optional
+
+from hydra.core.config_store import ConfigStore
+
+
+class LossName(str, Enum):
+    l1 = "l1"
+    reinhard = "reinhard"
+
+
+class ParamName(str, Enum):
+    linear = "linear"
+    log = "log"
+    mlp = "mlp"
+
+
+class WeightingName(str, Enum):
+    none = "none"
+    scharr = "scharr"
+
+
+class Dataset(str, Enum):
+    rawslam = "rawslam"
+    tum = "tum"
+    synthetic = "synthetic"
+
+
+class Rasterizer(str, Enum):
+    fast = "fast"
+    reference = "reference"
+
+
+class Device(str, Enum):
+    cpu = "cpu"
+    cuda = "cuda"
+
+
+class DType(str, Enum):
+    float32 = "float32"
+    float64 = "float64"
+
+
+class Fault(str, Enum):
+    """Faults injected on demand inside a seed process (evaluation and scale-out tests)."""
+
+    none = "none"
+    backbone_exception = "backbone_exception"
+    nan_map = "nan_map"
+    kill = "kill"
+    server_down = "server_down"
+
+
+@dataclass
+class LossConfig:
+    name: LossName = LossName.l1
+
+
+@dataclass
+class MlpConfig:
+    latent_dim: int = 8
+    hidden: int = 32
+    lr: float = 0.001
+
+
+@dataclass
+class ParamConfig:
+    name: ParamName = ParamName.log
+    feature_lr: float = 0.0025  # MonoGS's feature learning rate, the same for linear and log (DESIGN.md)
+    mlp: MlpConfig = field(default_factory=MlpConfig)
+
+
+@dataclass
+class WeightingConfig:
+    name: WeightingName = WeightingName.none
+    floor: float = 0.1  # paper: delta_floor, w in [0.1, 1.1]
+    eps: float = 1e-6
+    rgb_boundary_threshold: float = 0.01  # MonoGS: channel sum must exceed this (kept under both weightings)
+    edge_threshold: float = 4.0  # MonoGS: binary Scharr edge mask threshold (weighting=none only)
+
+
+@dataclass
+class BitdepthConfig:
+    bits: int = 16
+    # Recorded so a table can show it; the engine derives the threshold from ``bits`` (1/255 or 1/65535)
+    # and refuses a mismatch.
+    alpha_threshold: float = 1.0 / 65535.0
+
+
+@dataclass
+class SceneConfig:
+    dataset: Dataset = Dataset.synthetic
+    name: str = "standard"
+    root: str = "data/synthetic"
+    folder: Optional[str] = None  # sub-folder of root; default: name
+    camera: Optional[str] = None  # TUM camera fr1|fr2|fr3
+    preset: Optional[str] = None  # synthetic preset
+    synth_seed: int = 0  # the scene seed, separate from the run seed
+    synth_frames: Optional[int] = None
+    synth_width: Optional[int] = None
+    synth_height: Optional[int] = None
+    stride: int = 1
+    max_frames: Optional[int] = None
+    fail_ate_m: Optional[float] = None  # None: 10 % of the GT path length (rawslam scenes set 2.5)
+
+
+@dataclass
+class EngineConfig:
+    device: Device = Device.cpu
+    width: int = 160
+    height: Optional[int] = None  # None: from the scene's aspect ratio
+    rasterizer: Rasterizer = Rasterizer.fast
+    dtype: DType = DType.float32
+    threads: Optional[int] = None  # torch/numba threads; None: leave the library defaults
+    cache_dir: Optional[str] = None  # decoded-frame cache; None: $RAWSLAM_CACHE or <repo>/.rawslam_cache
+
+
+@dataclass
+class MlflowConfig:
+    uri: str = "sqlite:///mlflow.db"
+    experiment: str = "rawslam"
+    retries: int = 3  # bounded, so a run with the server down still completes quickly
+    retry_wait_s: float = 1.0
+    system_metrics: bool = False
+
+
+@dataclass
+class EvalConfig:
+    every: int = 5  # every 5th non-keyframe, as MonoGS
+    color_refinement_iters: int = 0
+    lpips_weights: Optional[str] = None
+
+
+@dataclass
+class RawSlamConfig:
+    loss: LossConfig = field(default_factory=LossConfig)
+    param: ParamConfig = field(default_factory=ParamConfig)
+    weighting: WeightingConfig = field(default_factory=WeightingConfig)
+    bitdepth: BitdepthConfig = field(default_factory=BitdepthConfig)
+    backbone: Any = None  # each backbone's own schema (conf/backbone/<name>.yaml)
+    scene: SceneConfig = field(default_factory=SceneConfig)
+    engine: EngineConfig = field(default_factory=EngineConfig)
+    mlflow: MlflowConfig = field(default_factory=MlflowConfig)
+    eval: EvalConfig = field(default_factory=EvalConfig)
+    method: str = "custom"  # preset name; set by conf/method/*.yaml
+    ssim_term: bool = True
+    seeds: List[int] = field(default_factory=lambda: [0, 1, 2])
+    resume: bool = True
+    fault: Fault = Fault.none
+    sweep_name: str = "adhoc"  # the rawslam.sweep tag; set by sweeps/
+
+
+def register_configs() -> None:
+    """Register the schemas; the YAML groups extend them through their defaults lists."""
+    cs = ConfigStore.instance()
+    cs.store(name="rawslam_schema", node=RawSlamConfig)
+    cs.store(group="loss", name="loss_schema", node=LossConfig)
+    cs.store(group="param", name="param_schema", node=ParamConfig)
+    cs.store(group="weighting", name="weighting_schema", node=WeightingConfig)
+    cs.store(group="bitdepth", name="bitdepth_schema", node=BitdepthConfig)
+    cs.store(group="scene", name="scene_schema", node=SceneConfig)
+
+
+def alpha_threshold_for_bits(bits: int) -> float:
+    """The paper's rasterizer alpha threshold: the smallest representable increment of the stream."""
+    if bits == 8:
+        return 1.0 / 255.0
+    if bits == 16:
+        return 1.0 / 65535.0
+    raise ValueError(f"bitdepth.bits: expected 8 or 16, got {bits}")
+
+
+# Config groups whose option names are numbers. Hydra's override parser reads ``bitdepth=8`` as the int 8 and
+# then refuses it as a group choice, so the command line is normalised to the quoted form it accepts.
+_NUMERIC_GROUPS = ("bitdepth",)
+_NUMERIC_CHOICE = re.compile(r"^(?P<key>(?:\+\+|\+|~)?(?:%s))=(?P<value>\d+(?:,\d+)*)$" % "|".join(_NUMERIC_GROUPS))
+
+
+def normalize_overrides(overrides: list[str]) -> list[str]:
+    """Quote numeric group choices: ``bitdepth=8,16`` → ``bitdepth='8','16'`` (anything else unchanged)."""
+    out = []
+    for item in overrides:
+        match = _NUMERIC_CHOICE.match(item)
+        if match:
+            item = match["key"] + "=" + ",".join(f"'{v}'" for v in match["value"].split(","))
+        out.append(item)
+    return out
+
+
+CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
+
+
+def compose(overrides: list[str] | None = None, *, return_hydra_config: bool = False):
+    """Compose the app's config in-process (tests, notebooks, benchmarks) exactly as the CLI would."""
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+
+    register_configs()
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        return hydra_compose(config_name="config", overrides=normalize_overrides(list(overrides or [])),
+                             return_hydra_config=return_hydra_config)
