@@ -10,7 +10,8 @@ They differ only in curve and quantisation. Measured with LibRaw 0.22.2 (rawpy 0
 identity curve (``curve[i] = i``), and rawpy's gamma (2.2, 0) is a *pure power curve without a linear toe*
 (slope 0 disables LibRaw's toe segment); LibRaw then keeps the high byte, so exactly, pixel for pixel,
 ``ldr = floor(256 · (hdr / 65536) ** (1 / 2.2))`` (see :func:`ldr_from_hdr`; at most one code from
-``round(255 · (hdr / 65535) ** (1 / 2.2))``). It is not the piecewise sRGB curve.
+``round(255 · (hdr / 65535) ** (1 / 2.2))``). It is not the piecewise sRGB curve. The paper's HDR setting
+gamma (1.0, 0.0) decodes bit-identically to (1, 1) (power 1; the toe is then irrelevant).
 
 Scene folder (DESIGN.md, contract): ``raw/<id>.dng`` → ``hdr/<id>.png`` (uint16) and ``ldr/<id>.png``
 (uint8), for every ``frame_id`` in ``groundtruth.txt``; PNGs written with OpenCV (BGR order on disk).
@@ -248,6 +249,21 @@ def decode_raw(path, *, ldr_auto_bright: bool = False) -> tuple[np.ndarray, np.n
     if ldr.shape != hdr.shape or ldr.dtype != np.uint8:
         raise RawDecodeError(f"{path}: decoded LDR has shape {ldr.shape} {ldr.dtype}, expected {hdr.shape} uint8")
     return hdr, ldr
+
+
+def raw_metadata(path) -> dict[str, float]:
+    """``{"exposure_time": seconds, "iso": ISO}`` as LibRaw reads them (float32 inside LibRaw: ~1e-7 rel.)."""
+    import rawpy
+
+    path = Path(path)
+    try:
+        with rawpy.imread(str(path)) as r:
+            other = r.other
+    except rawpy.LibRawError as exc:
+        raise RawDecodeError(f"{path}: cannot decode: {_libraw_message(exc)}") from None
+    except OSError as exc:
+        raise RawDecodeError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    return {"exposure_time": float(other.shutter_speed), "iso": float(other.iso_speed)}
 
 
 def _atomic_imwrite(path: Path, rgb: np.ndarray) -> None:
