@@ -72,9 +72,11 @@ def resolve_data_root(root: str | os.PathLike | None, dataset: str) -> Path:
         sub = s[len(TESTDATA_PREFIX):].lstrip("/")
         return testdata_root() / sub if sub else testdata_root()
     p = Path(s).expanduser()
-    if p.is_absolute() or p.exists() or not (REPO_ROOT / p).exists():
+    if p.is_absolute():
         return p
-    return REPO_ROOT / p
+    if p.exists() or not (REPO_ROOT / p).exists():
+        return p.resolve()
+    return (REPO_ROOT / p).resolve()
 
 
 def _register_omegaconf_resolvers() -> None:

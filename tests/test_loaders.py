@@ -442,4 +442,44 @@ def test_resolve_data_root(monkeypatch, tmp_path):
     # The configs' relative default finds the test data from any working directory.
     monkeypatch.chdir(tmp_path)
     if (paths.REPO_ROOT / "../shared/testdata").is_dir():
-        assert paths.resolve_data_root("../shared/testdata", "tum") == paths.REPO_ROOT / "../shared/testdata"
+        assert paths.resolve_data_root("../shared/testdata", "tum") == (paths.REPO_ROOT / "../shared/testdata").resolve()
+
+
+def test_scene_config_with_enum_dataset_and_plain_strings_out(tmp_path):
+    from enum import Enum
+
+    class Dataset(str, Enum):  # what the Hydra schema hands over
+        rawslam = "rawslam"
+
+    make_rawslam_scene(tmp_path)
+    s = open_scene(rs_cfg(tmp_path, dataset=Dataset.rawslam), bitdepth=8, width=16, use_cache=False)
+    assert type(s.dataset) is str and s.dataset == "rawslam"
+    with pytest.raises(ValueError, match="scene.dataset must be one of"):
+        open_scene(rs_cfg(tmp_path, dataset="kitti"), bitdepth=8, width=16, use_cache=False)
+    with pytest.raises(ValueError, match="bitdepth must be 8 or 16"):
+        open_scene(rs_cfg(tmp_path), bitdepth=12, width=16, use_cache=False)
+
+
+_FILL = """
+import sys, numpy as np
+from rawslam_exp.data.scene import open_scene
+cfg = dict(dataset="rawslam", name="tiny", root=sys.argv[1])
+s = open_scene(cfg, bitdepth=16, width=16, cache_dir=sys.argv[2])
+np.save(sys.argv[3], np.stack([f.image.numpy() for f in s.frames]))
+"""
+
+
+def test_two_processes_fill_one_cache(tmp_path):
+    import subprocess
+    import sys
+
+    make_rawslam_scene(tmp_path / "data", n=8)
+    cache = tmp_path / "cache"
+    procs = [subprocess.Popen([sys.executable, "-c", _FILL, str(tmp_path / "data"), str(cache),
+                               str(tmp_path / f"out{k}.npy")]) for k in range(2)]
+    assert [p.wait(timeout=120) for p in procs] == [0, 0]
+    a, b = np.load(tmp_path / "out0.npy"), np.load(tmp_path / "out1.npy")
+    np.testing.assert_array_equal(a, b)
+    assert len(list(cache.glob("*/*.image.npy"))) == 8 and not list(cache.glob("*/*.tmp"))
+    s = open_scene(rs_cfg(tmp_path / "data"), bitdepth=16, width=16, cache_dir=cache)
+    np.testing.assert_array_equal(np.stack([f.image.numpy() for f in s.frames]), a)

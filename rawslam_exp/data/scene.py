@@ -238,6 +238,7 @@ def _select(n: int, stride: int, max_frames: int | None) -> list[int]:
 def open_source(scene_cfg: Any):
     """Build the native-resolution loader (``RawSlamScene`` or ``TumScene``) of a scene config."""
     dataset = _get(scene_cfg, "dataset")
+    dataset = getattr(dataset, "value", dataset)  # the Hydra schema uses an Enum; streams carry the plain string
     name = _get(scene_cfg, "name")
     if dataset not in DATASETS:
         raise ValueError(f"scene.dataset must be one of {', '.join(DATASETS)}, got {dataset!r}")
@@ -281,7 +282,8 @@ def open_scene(scene_cfg: Any, *, bitdepth: int, width: int, height: int | None 
 
     cache = None
     if use_cache:
-        options = {"dataset": src.dataset, "radiance": has_radiance, "camera": getattr(src, "camera", None)}
+        options = {"dataset": src.dataset, "radiance": has_radiance, "camera": getattr(src, "camera", None),
+                   "association": getattr(src, "association_source", None)}
         key = cache_key(digest=src.digest, mtimes=src.mtimes(), bitdepth=bitdepth, width=w, height=h,
                         options=options)
         meta = {"scene": src.name, "dataset": src.dataset, "path": str(src.path), "digest": src.digest,
