@@ -190,6 +190,8 @@ def test_tonemap_percentile_maps_to_098_then_srgb():
     assert float(out[0, 0, 0]) == 0.0
     # Each image uses its own percentile: a brighter copy tonemaps to the same display image.
     torch.testing.assert_close(I.tonemap_for_eval(4.0 * img, 16), out)
+    batch = torch.stack([img, 4.0 * img])[:, None, 0]  # (2, 1, 1, 101): per-image white level
+    torch.testing.assert_close(I.tonemap_for_eval(batch, 16), torch.stack([out, out]))
     # LDR: identity.
     assert I.tonemap_for_eval(img, 8) is img or torch.equal(I.tonemap_for_eval(img, 8), img)
     assert torch.equal(I.tonemap_for_eval(torch.zeros(3, 2, 2), 16), torch.zeros(3, 2, 2))

@@ -53,6 +53,8 @@ def tonemap_for_eval(img, bitdepth: int) -> torch.Tensor:
         return x
     if bitdepth != 16:
         raise ValueError(f"bitdepth: expected 8 or 16, got {bitdepth!r}")
+    if x.ndim == 4:  # a batch: each image its own white level
+        return torch.stack([tonemap_for_eval(xi, bitdepth) for xi in x])
     p = _percentile(x, PERCENTILE)
     scale = PERCENTILE_TARGET / p if float(p) > 0 else torch.ones((), dtype=x.dtype)
     return srgb_oetf((x * scale).clamp(0.0, 1.0))
