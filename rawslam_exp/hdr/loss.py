@@ -1,0 +1,433 @@
+"""Photometric losses, pixel weighting and the tracking / mapping objectives (paper, Method: "Loss function",
+"HDR-Aware Spatial Gradient Weighting", "Tracking and Mapping Photometric Objectives").
+
+Images are channel-first ``(3, H, W)`` (or batched ``(B, 3, H, W)``) float tensors; masks are bool
+``(H, W)`` / ``(1, H, W)`` (or ``(B, 1, H, W)``) and are broadcast over channels. Every "mean" is a mean
+over the kept pixels (and channels), not over the whole image.
+
+Order inside the photometric term (``../shared/DESIGN.md``, exact): render → exposure affine
+``exp(a)·I + b`` → clamp to [0, 1] → Reinhard (``loss=reinhard``) or nothing (``loss=l1``) → residual
+against the GT with the same transform, ``|T(I_R) − T(I_GT)|`` → (tracking) opacity, mask and weight →
+mean. The SSIM term sees the same clamped, exposure-corrected render, through :func:`tonemap_for_ssim`.
+
+MonoGS references (github.com/muskie82/MonoGS, ``utils/slam_utils.py``, ``utils/camera_utils.py``,
+``configs/rgbd/tum/base_config.yaml``): ``rgb_boundary_threshold`` 0.01, ``edge_threshold`` 1.1 (TUM; 4 in
+the Replica config, which also switches to a per-32×32-block median, not reproduced here), RGB-D
+``alpha`` 0.9 for tracking and mapping (0.95 when the key is absent), colour residual multiplied by the
+rendered opacity in tracking, depth residual masked by ``opacity > 0.95`` in tracking, isotropy weight 10
+(``utils/slam_backend.py``). Deliberate differences, all documented at the function: means are over the
+kept pixels (MonoGS divides masked sums by all pixels, i.e. its terms are ours × masked fraction, which
+the stats report), the depth validity test is ``gt > 0`` (MonoGS: ``> 0.01``), and mapping applies no
+RGB boundary mask unless the caller passes it as ``valid``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import kornia
+import torch
+from torch import Tensor
+
+from .tonemap import exposure_affine, reinhard, tonemap_for_ssim
+
+# --------------------------------------------------------------------------------------------------------
+# helpers
+
+
+def _as_mask(mask: Tensor | None, like: Tensor) -> Tensor | None:
+    """(H, W) / (1, H, W) / (B, 1, H, W) mask → bool, broadcastable against ``like`` (…, C, H, W)."""
+    if mask is None:
+        return None
+    mask = mask.to(device=like.device, dtype=torch.bool)
+    if mask.ndim == 2:
+        mask = mask[None]
+    return mask
+
+
+def _masked_mean(x: Tensor, mask: Tensor | None) -> Tensor:
+    """Mean of ``x`` (…, C, H, W) over the pixels where ``mask`` (…, 1, H, W) holds (all when None).
+
+    An empty mask gives 0 (not NaN), so a frame with no kept pixel cannot poison the optimiser.
+    """
+    if mask is None:
+        return x.mean()
+    m = mask.to(x.dtype)
+    count = (m.expand_as(x)).sum()
+    return (x * m).sum() / count.clamp_min(1.0)
+
+
+def _batched(img: Tensor) -> tuple[Tensor, bool]:
+    """(C, H, W) → (1, C, H, W); returns whether a batch dim was added."""
+    if img.ndim == 3:
+        return img[None], True
+    if img.ndim == 4:
+        return img, False
+    raise ValueError(f"expected an image (C, H, W) or batch (B, C, H, W), got shape {tuple(img.shape)}")
+
+
+def _grey(img: Tensor) -> Tensor:
+    """Channel mean (MonoGS's ``gray_img = original_image.mean(dim=0)``), keeping the channel dim."""
+    return img.mean(dim=-3, keepdim=True)
+
+
+# --------------------------------------------------------------------------------------------------------
+# pixel losses
+
+
+def l1_loss(render: Tensor, gt: Tensor, valid: Tensor | None = None) -> Tensor:
+    """``loss=l1``: mean over valid pixels of ``|I_R − I_GT|``."""
+    return _masked_mean(torch.abs(render - gt), _as_mask(valid, render))
+
+
+def reinhard_l1_loss(render: Tensor, gt: Tensor, valid: Tensor | None = None) -> Tensor:
+    """``loss=reinhard`` (paper, Method, L_1-Reinhard): mean over valid pixels of ``|T(I_R) − T(I_GT)|``.
+
+    ∂/∂I_R = sign(T(I_R) − T(I_GT)) / (1 + I_R)² / N — the paper's gradient-shrinkage factor.
+    """
+    return _masked_mean(torch.abs(reinhard(render) - reinhard(gt)), _as_mask(valid, render))
+
+
+def _identity(x: Tensor) -> Tensor:
+    return x
+
+
+#: ``loss=<name>`` → the pixel transform T applied to both images before the L1 residual.
+PIXEL_TRANSFORMS: dict[str, Callable[[Tensor], Tensor]] = {"l1": _identity, "reinhard": reinhard}
+
+
+# --------------------------------------------------------------------------------------------------------
+# gradient weighting and MonoGS's masks
+
+#: 3×3 Scharr kernels, cv2 orientation and scale (unnormalised; d/dx and d/dy).
+SCHARR_X = torch.tensor([[-3.0, 0.0, 3.0], [-10.0, 0.0, 10.0], [-3.0, 0.0, 3.0]])
+SCHARR_Y = SCHARR_X.t().contiguous()
+
+
+def _scharr(img: Tensor, border_type: str) -> tuple[Tensor, Tensor]:
+    """Horizontal and vertical Scharr responses of (B, C, H, W) via kornia ``filter2d`` (correlation)."""
+    kx = SCHARR_X.to(img)[None]
+    ky = SCHARR_Y.to(img)[None]
+    g_h = kornia.filters.filter2d(img, kx, border_type=border_type)
+    g_v = kornia.filters.filter2d(img, ky, border_type=border_type)
+    return g_h, g_v
+
+
+def scharr_gradient_magnitude(img: Tensor) -> Tensor:
+    """Paper, Method (HDR-Aware Spatial Gradient Weighting): ``|∇I(p)| = sqrt(g_v(p)² + g_h(p)²)``.
+
+    Computed on the channel mean of ``img`` (the grey image MonoGS's edge mask uses, so ``scharr``
+    replaces that mask on the same signal), with the unnormalised 3×3 Scharr kernels of ``cv2.Scharr``
+    through kornia ``filter2d``, border replicate. (C, H, W) → (1, H, W); (B, C, H, W) → (B, 1, H, W).
+    The kernel scale does not matter downstream: :func:`scharr_weight` divides by the image maximum
+    (only its ε = 1e-6 sees the scale; cv2's scale is used so the weight matches a cv2 computation).
+    Filtered in float64 (cast back after), so a flat float32 region gives 0 and not rounding noise of
+    the order of ε; the square root's argument is floored at 1e-30 so flat regions have a finite gradient.
+    """
+    x, squeeze = _batched(img)
+    g_h, g_v = _scharr(_grey(x).double(), "replicate")
+    mag = torch.sqrt((g_h * g_h + g_v * g_v).clamp_min(1e-30)).to(img.dtype)
+    return mag[0] if squeeze else mag
+
+
+def scharr_weight(gt: Tensor, eps: float = 1e-6, floor: float = 0.1) -> Tensor:
+    """Paper, Method, w(p) = |∇I_GT(p)| / (max_q |∇I_GT(q)| + ε) + δ_floor, ε = 1e-6, δ_floor = 0.1.
+
+    ``weighting=scharr`` (tracking only): a soft weight in [0.1, 1.1], computed on the GT at the run's bit
+    depth (linear for 16-bit). The max is per image. A constant of the loss: no gradient flows into it.
+    (C, H, W) → (1, H, W); (B, C, H, W) → (B, 1, H, W).
+    """
+    with torch.no_grad():
+        mag = scharr_gradient_magnitude(gt.detach())
+        peak = mag.amax(dim=(-2, -1), keepdim=True)
+        return mag / (peak + eps) + floor
+
+
+def rgb_boundary_mask(gt: Tensor, threshold: float = 0.01) -> Tensor:
+    """MonoGS RGB boundary mask: pixels whose channel sum exceeds ``rgb_boundary_threshold`` (0.01).
+
+    MonoGS ``get_loss_tracking_rgb``: ``gt_image.sum(dim=0) > rgb_boundary_threshold``.
+    (C, H, W) → (1, H, W) bool; (B, C, H, W) → (B, 1, H, W).
+    """
+    return gt.sum(dim=-3, keepdim=True) > threshold
+
+
+def monogs_edge_mask(gt: Tensor, edge_threshold: float = 1.1, eps: float = 0.01) -> Tensor:
+    """MonoGS's binary Scharr edge mask (``Camera.compute_grad_mask``, non-Replica branch).
+
+    Reproduces MonoGS (``utils/camera_utils.py`` + ``utils/slam_utils.py``):
+    1. grey = channel mean of the GT;
+    2. ``image_gradient``: Scharr responses normalised by 1/32, reflect padding;
+    3. ``image_gradient_mask``: a gradient survives only where all nine pixels of its (reflect-padded)
+       3×3 neighbourhood have ``|grey| > eps`` (eps = 0.01), i.e. gradients touching dark pixels are zeroed;
+    4. magnitude ``sqrt(g_v² + g_h²)``; mask = magnitude > median(magnitude) · ``edge_threshold``
+       (1.1 in MonoGS's TUM config). ``torch.median`` (lower median), over all pixels of each image.
+    MonoGS's Replica config uses a per-32×32-block median instead; that branch is not reproduced.
+    (C, H, W) → (1, H, W) bool; (B, C, H, W) → (B, 1, H, W).
+    """
+    with torch.no_grad():
+        x, squeeze = _batched(gt.detach())
+        grey = _grey(x)
+        g_h, g_v = _scharr(grey, "reflect")
+        g_h, g_v = g_h / 32.0, g_v / 32.0
+        bright = (grey.abs() > eps).to(grey.dtype)
+        box = torch.ones(1, 3, 3, dtype=grey.dtype, device=grey.device)
+        all_bright = kornia.filters.filter2d(bright, box, border_type="reflect") > 8.5  # all nine
+        mag = torch.sqrt(g_v * g_v * all_bright + g_h * g_h * all_bright)
+        med = mag.flatten(1).median(dim=1).values.view(-1, 1, 1, 1)
+        mask = mag > med * edge_threshold
+        return mask[0] if squeeze else mask
+
+
+# --------------------------------------------------------------------------------------------------------
+# SSIM term
+
+#: SSIM window (3DGS / kornia convention).
+SSIM_WINDOW = 11
+
+
+def ssim_dissimilarity(x: Tensor, y: Tensor, valid: Tensor | None = None) -> Tensor:
+    """``L_SSIM = ½(1 − SSIM(x, y))``, 11×11 Gaussian window (kornia), mean over valid pixels.
+
+    kornia's ``ssim_loss`` map is already ``(1 − SSIM)/2`` (clamped to [0, 1]); it is not halved again.
+    """
+    xb, squeeze = _batched(x)
+    yb, _ = _batched(y)
+    smap = kornia.losses.ssim_loss(xb, yb, SSIM_WINDOW, max_val=1.0, reduction="none")
+    if squeeze:
+        smap = smap[0]
+    return _masked_mean(smap, _as_mask(valid, smap))
+
+
+def ssim_term(render: Tensor, gt: Tensor, bitdepth: int, lam: float = 0.2, valid: Tensor | None = None) -> Tensor:
+    """Paper, Method: ``λ · ½(1 − SSIM(tonemap(I_R), tonemap(I_GT)))``, λ = 0.2.
+
+    ``render`` is the clamped, exposure-corrected render (the photometric functions pass it so);
+    :func:`tonemap_for_ssim` is ``(clamp(x, 0, 1) + ε)^(1/2.2)`` for 16-bit and identity for 8-bit.
+    """
+    return lam * ssim_dissimilarity(tonemap_for_ssim(render, bitdepth), tonemap_for_ssim(gt, bitdepth), valid)
+
+
+# --------------------------------------------------------------------------------------------------------
+# photometric objectives
+
+
+@dataclass
+class PhotometricConfig:
+    """Switches of the photometric term (the ``loss``, ``weighting``, ``ssim_term``, ``bitdepth`` groups).
+
+    ``lam``: SSIM weight λ (paper 0.2). ``rgb_boundary_threshold`` (0.01), ``edge_threshold`` (1.1) and
+    ``edge_eps`` (0.01, MonoGS ``image_gradient_mask`` eps): MonoGS's tracking masks. ``scharr_eps``,
+    ``scharr_floor``: the paper's ε and δ_floor. ``tracking_alpha`` / ``mapping_alpha``: the RGB-D mix
+    ``alpha·photo + (1 − alpha)·depth`` (MonoGS TUM/RGB-D config ``alpha: 0.9``, used by both
+    ``get_loss_tracking_rgbd`` and ``get_loss_mapping_rgbd``). ``depth_opacity_threshold``: MonoGS tracking
+    only scores depth where the rendered opacity > 0.95. ``isotropy_weight``: MonoGS backend, 10.
+    """
+
+    loss: str = "reinhard"
+    weighting: str = "scharr"
+    ssim_term: bool = True
+    bitdepth: int = 16
+    lam: float = 0.2
+    rgb_boundary_threshold: float = 0.01
+    edge_threshold: float = 1.1
+    edge_eps: float = 0.01
+    scharr_eps: float = 1e-6
+    scharr_floor: float = 0.1
+    tracking_alpha: float = 0.9
+    mapping_alpha: float = 0.9
+    depth_opacity_threshold: float = 0.95
+    isotropy_weight: float = 10.0
+
+    def __post_init__(self):
+        if self.loss not in PIXEL_TRANSFORMS:
+            raise ValueError(f"loss: expected one of {sorted(PIXEL_TRANSFORMS)}, got {self.loss!r}")
+        if self.weighting not in TRACKING_WEIGHTINGS:
+            raise ValueError(f"weighting: expected one of {sorted(TRACKING_WEIGHTINGS)}, got {self.weighting!r}")
+        if self.bitdepth not in (8, 16):
+            raise ValueError(f"bitdepth: expected 8 or 16, got {self.bitdepth!r}")
+        self.ssim_term = bool(self.ssim_term)
+
+
+def _weighting_none(gt: Tensor, cfg: PhotometricConfig) -> tuple[Tensor, Tensor | None]:
+    """``weighting=none``: MonoGS's masks only — RGB boundary mask ∧ binary Scharr edge mask, w = 1."""
+    mask = rgb_boundary_mask(gt, cfg.rgb_boundary_threshold) & monogs_edge_mask(gt, cfg.edge_threshold, cfg.edge_eps)
+    return mask, None
+
+
+def _weighting_scharr(gt: Tensor, cfg: PhotometricConfig) -> tuple[Tensor, Tensor | None]:
+    """``weighting=scharr``: the boundary mask stays; the paper's soft w(p) replaces the binary edge mask."""
+    return rgb_boundary_mask(gt, cfg.rgb_boundary_threshold), scharr_weight(gt, cfg.scharr_eps, cfg.scharr_floor)
+
+
+#: ``weighting=<name>`` → (gt, cfg) ↦ (bool mask (…, 1, H, W), weight (…, 1, H, W) or None for 1).
+TRACKING_WEIGHTINGS: dict[str, Callable[[Tensor, PhotometricConfig], tuple[Tensor, Tensor | None]]] = {
+    "none": _weighting_none,
+    "scharr": _weighting_scharr,
+}
+
+
+def tracking_pixel_weights(gt: Tensor, cfg: PhotometricConfig, valid: Tensor | None = None) -> tuple[Tensor, Tensor | None]:
+    """Mask and weight of the tracking term for one GT frame: compute once per frame and pass them to
+    :func:`tracking_photometric_loss` as ``pixel_weights`` (MonoGS computes its mask once per frame too)."""
+    mask, w = TRACKING_WEIGHTINGS[cfg.weighting](gt, cfg)
+    v = _as_mask(valid, mask)
+    if v is not None:
+        mask = mask & v
+    return mask, w
+
+
+def photometric_residual(render: Tensor, gt: Tensor, cfg: PhotometricConfig, a, b) -> tuple[Tensor, Tensor]:
+    """The first steps of the photometric term, in the spec's order.
+
+    Returns ``(x, r)``: ``x = clamp(exp(a)·I_R + b, 0, 1)`` (what SSIM sees) and the per-pixel residual
+    ``r = |T(x) − T(I_GT)|`` with T the ``loss`` transform (Reinhard or identity).
+    """
+    T = PIXEL_TRANSFORMS[cfg.loss]
+    x = torch.clamp(exposure_affine(render, a, b), 0.0, 1.0)
+    return x, torch.abs(T(x) - T(gt))
+
+
+def _combine(l_photo: Tensor, x: Tensor, gt: Tensor, cfg: PhotometricConfig, valid) -> tuple[Tensor, Tensor | None]:
+    """λ·L_SSIM + (1 − λ)·L_photo with the SSIM term on; plain L_photo with it off (no (1 − λ) factor,
+    so ``ssim_term=false`` is exactly MonoGS's colour term — DESIGN.md weights the photometric part by
+    (1 − λ) only together with the SSIM term)."""
+    if not cfg.ssim_term:
+        return l_photo, None
+    l_ssim = ssim_dissimilarity(tonemap_for_ssim(x, cfg.bitdepth), tonemap_for_ssim(gt, cfg.bitdepth), valid)
+    return cfg.lam * l_ssim + (1.0 - cfg.lam) * l_photo, l_ssim
+
+
+def tracking_photometric_loss(
+    render: Tensor,
+    gt: Tensor,
+    *,
+    cfg: PhotometricConfig,
+    a,
+    b,
+    opacity: Tensor | None = None,
+    valid: Tensor | None = None,
+    pixel_weights: tuple[Tensor, Tensor | None] | None = None,
+) -> tuple[Tensor, dict]:
+    """Paper eq. (totalloss): ``L_T^pho = λ·L_SSIM + (1 − λ)·Σ_p w(p)·L_1-Reinhard(p)``.
+
+    Order: exposure affine → clamp [0, 1] → T (``loss``) → ``|T(x) − T(I_GT)|`` → × rendered opacity
+    (MonoGS ``get_loss_tracking_rgb``: ``opacity * |image·mask − gt·mask|``; opacity is not detached there
+    either) → mask (``valid`` ∧ weighting mask) and weight → mean over the kept pixels. The weighted mean
+    is Σ m·w·r / Σ m, so it scales with mean(w) against the depth term: ``stats`` logs it.
+
+    ``pixel_weights``: precomputed :func:`tracking_pixel_weights` (else computed here from ``gt``).
+    Returns ``(loss, stats)``, stats = ``masked_fraction`` (kept pixels / all pixels), ``mean_weight``
+    (mean w over kept pixels; 1 for ``weighting=none``), ``l_photo`` and ``l_ssim`` (½(1 − SSIM), NaN-free,
+    None when the SSIM term is off), as floats.
+    """
+    x, r = photometric_residual(render, gt, cfg, a, b)
+    if opacity is not None:
+        op = opacity if opacity.ndim != 2 else opacity[None]
+        r = r * op
+    mask, w = pixel_weights if pixel_weights is not None else tracking_pixel_weights(gt, cfg, valid)
+    if w is not None:
+        r = r * w
+    l_photo = _masked_mean(r, mask)
+    loss, l_ssim = _combine(l_photo, x, gt, cfg, valid)
+    with torch.no_grad():
+        n_kept = mask.sum()
+        mean_w = (w * mask).sum() / n_kept.clamp_min(1) if w is not None else torch.ones(())
+        stats = {
+            "masked_fraction": float(n_kept) / float(mask[..., 0:1, :, :].numel()),
+            "mean_weight": float(mean_w),
+            "l_photo": float(l_photo),
+            "l_ssim": None if l_ssim is None else float(l_ssim),
+        }
+    return loss, stats
+
+
+def mapping_photometric_loss(
+    render: Tensor, gt: Tensor, *, cfg: PhotometricConfig, a, b, valid: Tensor | None = None
+) -> tuple[Tensor, dict]:
+    """Paper eq. (mapping_loss): ``L_M^pho = λ·L_SSIM + (1 − λ)·L_1-Reinhard`` — no weighting, no opacity,
+    no mask beyond ``valid`` (MonoGS's mapping also masks by the RGB boundary mask: pass
+    ``valid=rgb_boundary_mask(gt)`` to reproduce it). Same order as tracking; exposure a, b as the
+    keyframe's (MonoGS skips the affine in its initial map optimisation: pass a = b = 0).
+    """
+    x, r = photometric_residual(render, gt, cfg, a, b)
+    v = _as_mask(valid, r)
+    l_photo = _masked_mean(r, v)
+    loss, l_ssim = _combine(l_photo, x, gt, cfg, valid)
+    with torch.no_grad():
+        frac = 1.0 if v is None else float(v.sum()) / float(v[..., 0:1, :, :].numel())
+        stats = {"masked_fraction": frac, "mean_weight": 1.0, "l_photo": float(l_photo),
+                 "l_ssim": None if l_ssim is None else float(l_ssim)}
+    return loss, stats
+
+
+def depth_l1(render_depth: Tensor, gt_depth: Tensor, mask: Tensor | None = None) -> Tensor:
+    """Mean over valid GT depth (``gt > 0``, ∧ ``mask`` when given) of ``|D_R − D_GT|``.
+
+    MonoGS multiplies both depths by its mask and averages over all pixels (and tests ``gt > 0.01``);
+    ours averages over the kept pixels only. Shapes (H, W) or (1, H, W), any mix.
+    """
+    rd = render_depth.reshape(gt_depth.shape) if render_depth.numel() == gt_depth.numel() else render_depth
+    valid = gt_depth > 0
+    if mask is not None:
+        valid = valid & mask.to(torch.bool).reshape(valid.shape)
+    diff = torch.abs(rd - gt_depth)
+    m = valid.to(diff.dtype)
+    return (diff * m).sum() / m.sum().clamp_min(1.0)
+
+
+def tracking_loss(
+    render: Tensor,
+    render_depth: Tensor,
+    gt: Tensor,
+    gt_depth: Tensor,
+    *,
+    cfg: PhotometricConfig,
+    a,
+    b,
+    opacity: Tensor,
+    valid: Tensor | None = None,
+    pixel_weights: tuple[Tensor, Tensor | None] | None = None,
+) -> tuple[Tensor, dict]:
+    """MonoGS ``get_loss_tracking_rgbd``: ``alpha·L_T^pho + (1 − alpha)·L1_depth``, alpha = 0.9.
+
+    The depth residual is scored where GT depth is valid and the rendered opacity > 0.95 (MonoGS
+    ``opacity_mask``). Stats add ``l_depth`` and ``loss``.
+    """
+    photo, stats = tracking_photometric_loss(render, gt, cfg=cfg, a=a, b=b, opacity=opacity, valid=valid,
+                                             pixel_weights=pixel_weights)
+    op_mask = opacity.detach().reshape(gt_depth.shape) > cfg.depth_opacity_threshold
+    l_depth = depth_l1(render_depth, gt_depth, op_mask)
+    loss = cfg.tracking_alpha * photo + (1.0 - cfg.tracking_alpha) * l_depth
+    stats["l_depth"] = float(l_depth.detach())
+    stats["loss"] = float(loss.detach())
+    return loss, stats
+
+
+def mapping_loss(
+    render: Tensor,
+    render_depth: Tensor,
+    gt: Tensor,
+    gt_depth: Tensor,
+    *,
+    cfg: PhotometricConfig,
+    a,
+    b,
+    valid: Tensor | None = None,
+    isotropy: Tensor | None = None,
+) -> tuple[Tensor, dict]:
+    """MonoGS ``get_loss_mapping_rgbd``: ``alpha·L_M^pho + (1 − alpha)·L1_depth`` (alpha = 0.9), plus
+    ``isotropy_weight · isotropy`` (10 × ``GaussianMap.isotropy_loss()``) when ``isotropy`` is given.
+
+    MonoGS sums the per-view mapping losses of an iteration and adds the isotropy term once: pass
+    ``isotropy`` for one view only, or add ``cfg.isotropy_weight * map.isotropy_loss()`` yourself.
+    """
+    photo, stats = mapping_photometric_loss(render, gt, cfg=cfg, a=a, b=b, valid=valid)
+    l_depth = depth_l1(render_depth, gt_depth)
+    loss = cfg.mapping_alpha * photo + (1.0 - cfg.mapping_alpha) * l_depth
+    if isotropy is not None:
+        loss = loss + cfg.isotropy_weight * isotropy
+        stats["l_isotropy"] = float(isotropy.detach())
+    stats["l_depth"] = float(l_depth.detach())
+    stats["loss"] = float(loss.detach())
+    return loss, stats
