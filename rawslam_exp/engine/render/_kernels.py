@@ -1,0 +1,602 @@
+"""numba kernels of the fast CPU rasterizer (forward and hand-written backward).
+
+All kernels are dtype-generic (float32 / float64). Constants come in as arrays of the data dtype so that
+float32 arithmetic stays float32 (a Python float literal would promote it to float64 in numba).
+Conventions are those of ``reference.py``; the step names follow it.
+
+Layout of the per-Gaussian projection record ``p2d`` (N, 7): u, v, conic a, b, c, camera z, radius.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+TILE = 16
+TILE_PIX = TILE * TILE
+# Value-safe fast-math: reassociation and contraction (needed to vectorise the reductions), but no
+# 'nnan'/'ninf', so the threshold and stop comparisons keep their IEEE meaning.
+FM = {"nsz", "arcp", "contract", "afn", "reassoc"}
+
+# indices into the constants array `cst`
+C_HALF, C_EPS2D, C_NEAR, C_THREE, C_RCLAMP, C_ONE, C_TWO, C_AMAX, C_TSTOP, C_THR, C_ZERO, C_TILE, \
+    C_TILEM1, C_MARGIN_REL, C_MARGIN_ABS, C_EXPMIN = range(16)
+N_CONST = 16
+
+
+def make_consts(alpha_threshold: float, dtype) -> np.ndarray:
+    c = np.zeros(N_CONST, dtype=dtype)
+    c[C_HALF], c[C_EPS2D], c[C_NEAR], c[C_THREE], c[C_RCLAMP] = 0.5, 0.3, 0.01, 3.0, 0.01
+    c[C_ONE], c[C_TWO], c[C_AMAX], c[C_TSTOP], c[C_THR] = 1.0, 2.0, 0.99, 1e-4, alpha_threshold
+    c[C_ZERO], c[C_TILE], c[C_TILEM1] = 0.0, TILE, TILE - 1
+    # the alpha >= threshold ellipse is enlarged by this much before it picks the pixels to visit; the exact
+    # test runs per pixel, so the margin only has to cover rounding of the span computation
+    c[C_MARGIN_REL], c[C_MARGIN_ABS] = 1e-3, 1e-2
+    c[C_EXPMIN] = -30.0
+    return c
+
+
+@njit(inline="always", fastmath=FM)
+def _exp(x, lo, one):
+    """exp for x ≤ 0, vectorisable: exp(x) = p(x/64)^64 with p the degree-7 Taylor polynomial.
+
+    x is clamped to ≥ lo (−30; exp(−30) ≈ 1e-13 is far below any alpha threshold). Relative error
+    < 2e-8 on [−12, 0], the range where alpha ≥ 1/65535 can hold.
+    """
+    x = max(x, lo)
+    y = x * (one / 64)
+    p = one + y * (one + y * (one / 2) * (one + y * (one / 3) * (one + y * (one / 4) * (
+        one + y * (one / 5) * (one + y * (one / 6) * (one + y * (one / 7)))))))
+    p = p * p
+    p = p * p
+    p = p * p
+    p = p * p
+    p = p * p
+    return p * p
+
+
+@njit(parallel=True, cache=True)
+def project_fwd(means, quats, scales, w2c, cam, width, height, cst, p2d, rect, visible):
+    """quat_scale_to_covar + world_to_cam + persp_proj + conic/radius + visibility + tile rectangle."""
+    n = means.shape[0]
+    fx, fy, cx, cy = cam[0], cam[1], cam[2], cam[3]
+    lxp, lxn, lyp, lyn = cam[4], cam[5], cam[6], cam[7]
+    tw = (width + TILE - 1) // TILE
+    th = (height + TILE - 1) // TILE
+    wf, hf = cam[8], cam[9]
+    one, two, zero = cst[C_ONE], cst[C_TWO], cst[C_ZERO]
+    n_chunks = min(n, 64)
+    scratch = np.empty((n_chunks, 2, 3, 3), means.dtype)
+    for ch in prange(n_chunks):
+        for i in range(ch * n // n_chunks, (ch + 1) * n // n_chunks):
+            _project_one(i, ch, means, quats, scales, w2c, cam, cst, p2d, rect, visible, scratch, tw, th)
+
+
+@njit(inline="always")
+def _project_one(i, ch, means, quats, scales, w2c, cam, cst, p2d, rect, visible, scratch, tw, th):
+    fx, fy, cx, cy = cam[0], cam[1], cam[2], cam[3]
+    lxp, lxn, lyp, lyn = cam[4], cam[5], cam[6], cam[7]
+    wf, hf = cam[8], cam[9]
+    one, two, zero = cst[C_ONE], cst[C_TWO], cst[C_ZERO]
+    if True:
+        visible[i] = False
+        rect[i, 0] = 0
+        rect[i, 1] = 0
+        rect[i, 2] = 0
+        rect[i, 3] = 0
+        for k in range(7):
+            p2d[i, k] = zero
+        px = w2c[0, 0] * means[i, 0] + w2c[0, 1] * means[i, 1] + w2c[0, 2] * means[i, 2] + w2c[0, 3]
+        py = w2c[1, 0] * means[i, 0] + w2c[1, 1] * means[i, 1] + w2c[1, 2] * means[i, 2] + w2c[1, 3]
+        pz = w2c[2, 0] * means[i, 0] + w2c[2, 1] * means[i, 1] + w2c[2, 2] * means[i, 2] + w2c[2, 3]
+        if not (pz > cst[C_NEAR]):
+            return
+        qw, qx, qy, qz = quats[i, 0], quats[i, 1], quats[i, 2], quats[i, 3]
+        qn = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+        qw, qx, qy, qz = qw / qn, qx / qn, qy / qn, qz / qn
+        Rq = scratch[ch, 0]
+        Rq[0, 0] = one - two * (qy * qy + qz * qz)
+        Rq[0, 1] = two * (qx * qy - qw * qz)
+        Rq[0, 2] = two * (qx * qz + qw * qy)
+        Rq[1, 0] = two * (qx * qy + qw * qz)
+        Rq[1, 1] = one - two * (qx * qx + qz * qz)
+        Rq[1, 2] = two * (qy * qz - qw * qx)
+        Rq[2, 0] = two * (qx * qz - qw * qy)
+        Rq[2, 1] = two * (qy * qz + qw * qx)
+        Rq[2, 2] = one - two * (qx * qx + qy * qy)
+        # M = R_wc Rq S  (camera-frame factor of Σ_c = M Mᵀ)
+        Mc = scratch[ch, 1]
+        for r in range(3):
+            for c in range(3):
+                Mc[r, c] = (w2c[r, 0] * Rq[0, c] + w2c[r, 1] * Rq[1, c] + w2c[r, 2] * Rq[2, c]) * scales[i, c]
+        rz = one / pz
+        rz2 = rz * rz
+        tx = pz * min(max(px * rz, -lxn), lxp)
+        ty = pz * min(max(py * rz, -lyn), lyp)
+        j00, j02 = fx * rz, -fx * tx * rz2
+        j11, j12 = fy * rz, -fy * ty * rz2
+        # rows of J M (2×3), then cov2d = (J M)(J M)ᵀ
+        a0 = j00 * Mc[0, 0] + j02 * Mc[2, 0]
+        a1 = j00 * Mc[0, 1] + j02 * Mc[2, 1]
+        a2 = j00 * Mc[0, 2] + j02 * Mc[2, 2]
+        b0 = j11 * Mc[1, 0] + j12 * Mc[2, 0]
+        b1 = j11 * Mc[1, 1] + j12 * Mc[2, 1]
+        b2 = j11 * Mc[1, 2] + j12 * Mc[2, 2]
+        A = a0 * a0 + a1 * a1 + a2 * a2 + cst[C_EPS2D]
+        B = a0 * b0 + a1 * b1 + a2 * b2
+        C = b0 * b0 + b1 * b1 + b2 * b2 + cst[C_EPS2D]
+        det = A * C - B * B
+        if not (det > zero):
+            return
+        m = cst[C_HALF] * (A + C)
+        v1 = m + math.sqrt(max(m * m - det, cst[C_RCLAMP]))
+        p2d[i, 6] = math.ceil(cst[C_THREE] * math.sqrt(v1))
+        r = p2d[i, 6]
+        u = fx * px * rz + cx
+        v = fy * py * rz + cy
+        if not (r > zero and u + r > zero and u - r < wf and v + r > zero and v - r < hf):
+            p2d[i, 6] = zero
+            return
+        visible[i] = True
+        p2d[i, 0] = u
+        p2d[i, 1] = v
+        p2d[i, 2] = C / det
+        p2d[i, 3] = -B / det
+        p2d[i, 4] = A / det
+        p2d[i, 5] = pz
+        rect[i, 0] = min(max(math.floor((u - r) / cst[C_TILE]), 0), tw)
+        rect[i, 1] = min(max(math.floor((u + r + cst[C_TILEM1]) / cst[C_TILE]), 0), tw)
+        rect[i, 2] = min(max(math.floor((v - r) / cst[C_TILE]), 0), th)
+        rect[i, 3] = min(max(math.floor((v + r + cst[C_TILEM1]) / cst[C_TILE]), 0), th)
+
+
+@njit(cache=True)
+def isect_tiles(p2d, rect, visible, n_tiles, tw):
+    """Depth sort (stable) and counting sort by tile.
+
+    Returns tile_offsets (n_tiles+1), tile_gids (pairs; each tile's ids front to back), and the
+    Gaussian-major map g_offsets (N+1), g_pairs (pairs) used to reduce per-pair gradients without atomics.
+    """
+    n = p2d.shape[0]
+    nvis = 0
+    for i in range(n):
+        if visible[i]:
+            nvis += 1
+    ids = np.empty(nvis, np.int64)
+    keys = np.empty(nvis, p2d.dtype)
+    k = 0
+    for i in range(n):
+        if visible[i]:
+            ids[k] = i
+            keys[k] = p2d[i, 5]
+            k += 1
+    order = ids[np.argsort(keys, kind="mergesort")]
+    counts = np.zeros(n_tiles + 1, np.int64)
+    g_offsets = np.zeros(n + 1, np.int64)
+    for i in range(n):
+        c = (rect[i, 1] - rect[i, 0]) * (rect[i, 3] - rect[i, 2]) if visible[i] else 0
+        g_offsets[i + 1] = g_offsets[i] + c
+        for ty in range(rect[i, 2], rect[i, 3]):
+            for tx in range(rect[i, 0], rect[i, 1]):
+                counts[ty * tw + tx + 1] += 1
+    tile_offsets = np.cumsum(counts)
+    n_pairs = tile_offsets[n_tiles]
+    cursor = tile_offsets[:n_tiles].copy()
+    tile_gids = np.empty(n_pairs, np.int64)
+    g_pairs = np.empty(n_pairs, np.int64)
+    for j in range(nvis):
+        g = order[j]
+        q = g_offsets[g]
+        for ty in range(rect[g, 2], rect[g, 3]):
+            for tx in range(rect[g, 0], rect[g, 1]):
+                t = ty * tw + tx
+                p = cursor[t]
+                cursor[t] = p + 1
+                tile_gids[p] = g
+                g_pairs[q] = p
+                q += 1
+    return tile_offsets, tile_gids, g_offsets, g_pairs
+
+
+@njit(inline="always", fastmath=FM)
+def _span_rows(my, a, b, c, r2, y0, y1):
+    """Rows [ya, yb] of the tile [y0, y1) that the ellipse aΔx² + 2bΔxΔy + cΔy² ≤ r2 can reach."""
+    det = a * c - b * b
+    hy = math.sqrt(r2 * a / det)
+    ya = max(int(math.floor(my - hy)), y0)
+    yb = min(int(math.ceil(my + hy)), y1 - 1)
+    return ya, yb
+
+
+@njit(parallel=True, cache=True, fastmath=FM)
+def raster_fwd(p2d, opac, colors, tile_offsets, tile_gids, width, height, cst, coords, bg,
+               out_color, out_depth, out_alpha, out_T, out_nc):
+    """rasterize_to_pixels, forward: front-to-back compositing per tile, visiting only the pixels inside
+    each Gaussian's alpha ≥ threshold ellipse (the per-pixel test is still exact)."""
+    tw = (width + TILE - 1) // TILE
+    th = (height + TILE - 1) // TILE
+    n_tiles = tw * th
+    one, zero, nhalf = cst[C_ONE], cst[C_ZERO], -cst[C_HALF]
+    thr, amax, tstop, emin = cst[C_THR], cst[C_AMAX], cst[C_TSTOP], cst[C_EXPMIN]
+    for t in prange(n_tiles):
+        tyi = t // tw
+        txi = t - tyi * tw
+        x0 = txi * TILE
+        y0 = tyi * TILE
+        x1 = min(x0 + TILE, width)
+        y1 = min(y0 + TILE, height)
+        npix = (x1 - x0) * (y1 - y0)
+        # all per-pixel state in one array: T, C0, C1, C2, D, done, n_contrib
+        st = np.zeros((7, TILE_PIX), p2d.dtype)
+        for i in range(TILE_PIX):
+            st[0, i] = one
+        ndone = 0
+        start = tile_offsets[t]
+        kf = zero
+        for k in range(start, tile_offsets[t + 1]):
+            kf += one
+            g = tile_gids[k]
+            o = opac[g]
+            if not (o >= thr):
+                continue
+            mx, my = p2d[g, 0], p2d[g, 1]
+            a, b, c, z = p2d[g, 2], p2d[g, 3], p2d[g, 4], p2d[g, 5]
+            c0, c1, c2 = colors[g, 0], colors[g, 1], colors[g, 2]
+            r2 = cst[C_TWO] * math.log(o / thr) * (one + cst[C_MARGIN_REL]) + cst[C_MARGIN_ABS]
+            ya, yb = _span_rows(my, a, b, c, r2, y0, y1)
+            cnt = 0
+            for py in range(ya, yb + 1):
+                dy = my - coords[py]
+                disc = b * b * dy * dy - a * (c * dy * dy - r2)
+                if disc < zero:
+                    continue
+                sq = math.sqrt(disc)
+                xa = max(int(math.floor(mx + (b * dy - sq) / a)), x0)
+                xb = min(int(math.ceil(mx + (b * dy + sq) / a)), x1 - 1)
+                row = (py - y0) * TILE - x0
+                cyy = c * dy * dy
+                for px in range(xa, xb + 1):
+                    i = row + px
+                    dx = mx - coords[px]
+                    power = nhalf * (a * dx * dx + cyy) - b * dx * dy
+                    al = min(amax, o * _exp(power, emin, one))
+                    T = st[0, i]
+                    tT = T * (one - al)
+                    ok = (power <= zero) & (al >= thr) & (st[5, i] == zero)
+                    stop = ok & (tT < tstop)
+                    add = ok & (tT >= tstop)
+                    w = al * T if add else zero
+                    st[1, i] += w * c0
+                    st[2, i] += w * c1
+                    st[3, i] += w * c2
+                    st[4, i] += w * z
+                    st[0, i] = tT if add else T
+                    st[5, i] = one if stop else st[5, i]
+                    st[6, i] = kf if add else st[6, i]
+                    cnt += 1 if stop else 0
+            ndone += cnt
+            if ndone >= npix:
+                break
+        for py in range(y0, y1):
+            for px in range(x0, x1):
+                i = (py - y0) * TILE + (px - x0)
+                T = st[0, i]
+                out_color[0, py, px] = st[1, i] + T * bg[0]
+                out_color[1, py, px] = st[2, i] + T * bg[1]
+                out_color[2, py, px] = st[3, i] + T * bg[2]
+                out_depth[py, px] = st[4, i]
+                out_alpha[py, px] = one - T
+                out_T[py, px] = T
+                out_nc[py, px] = int(st[6, i])
+
+
+@njit(parallel=True, cache=True, fastmath=FM)
+def raster_bwd(p2d, opac, colors, tile_offsets, tile_gids, width, height, cst, coords, bg,
+               out_T, out_nc, g_color, g_depth, g_alpha, pair_grads):
+    """rasterize_to_pixels, backward (3DGS reverse traversal from the final transmittance).
+
+    Writes one gradient row per (tile, Gaussian) pair: d/d(u, v, a, b, c, opacity, c0, c1, c2, z).
+    """
+    tw = (width + TILE - 1) // TILE
+    th = (height + TILE - 1) // TILE
+    n_tiles = tw * th
+    one, zero, nhalf = cst[C_ONE], cst[C_ZERO], -cst[C_HALF]
+    thr, amax, emin = cst[C_THR], cst[C_AMAX], cst[C_EXPMIN]
+    for t in prange(n_tiles):
+        tyi = t // tw
+        txi = t - tyi * tw
+        x0 = txi * TILE
+        y0 = tyi * TILE
+        x1 = min(x0 + TILE, width)
+        y1 = min(y0 + TILE, height)
+        start = tile_offsets[t]
+        # state: T, S_C0..2 (colour behind, incl. background), S_D, gC0..2, gD, gA·T_N, n_contrib
+        st = np.zeros((11, TILE_PIX), p2d.dtype)
+        maxnc = 0
+        for py in range(y0, y1):
+            for px in range(x0, x1):
+                i = (py - y0) * TILE + (px - x0)
+                T = out_T[py, px]
+                st[0, i] = T
+                st[1, i] = T * bg[0]
+                st[2, i] = T * bg[1]
+                st[3, i] = T * bg[2]
+                st[5, i] = g_color[0, py, px]
+                st[6, i] = g_color[1, py, px]
+                st[7, i] = g_color[2, py, px]
+                st[8, i] = g_depth[py, px]
+                st[9, i] = g_alpha[py, px] * T
+                nc = out_nc[py, px]
+                st[10, i] = nc
+                maxnc = max(maxnc, nc)
+        kf = zero
+        for j in range(maxnc):
+            kf += one
+        for kl in range(maxnc - 1, -1, -1):
+            k = start + kl
+            kf -= one                     # kf = kl as a float; pixel contributes iff kl < n_contrib
+            g = tile_gids[k]
+            o = opac[g]
+            if not (o >= thr):
+                continue
+            mx, my = p2d[g, 0], p2d[g, 1]
+            a, b, c, z = p2d[g, 2], p2d[g, 3], p2d[g, 4], p2d[g, 5]
+            c0, c1, c2 = colors[g, 0], colors[g, 1], colors[g, 2]
+            r2 = cst[C_TWO] * math.log(o / thr) * (one + cst[C_MARGIN_REL]) + cst[C_MARGIN_ABS]
+            ya, yb = _span_rows(my, a, b, c, r2, y0, y1)
+            s_u = zero
+            s_v = zero
+            s_a = zero
+            s_b = zero
+            s_c = zero
+            s_o = zero
+            s_c0 = zero
+            s_c1 = zero
+            s_c2 = zero
+            s_z = zero
+            for py in range(ya, yb + 1):
+                dy = my - coords[py]
+                disc = b * b * dy * dy - a * (c * dy * dy - r2)
+                if disc < zero:
+                    continue
+                sq = math.sqrt(disc)
+                xa = max(int(math.floor(mx + (b * dy - sq) / a)), x0)
+                xb = min(int(math.ceil(mx + (b * dy + sq) / a)), x1 - 1)
+                row = (py - y0) * TILE - x0
+                cyy = c * dy * dy
+                for px in range(xa, xb + 1):
+                    i = row + px
+                    dx = mx - coords[px]
+                    power = nhalf * (a * dx * dx + cyy) - b * dx * dy
+                    G = _exp(power, emin, one)
+                    ar = o * G
+                    al = min(amax, ar)
+                    ok = (kf < st[10, i]) & (power <= zero) & (al >= thr)
+                    iom = one / (one - al)
+                    T = st[0, i] * iom
+                    w = al * T
+                    ga = (st[5, i] * (c0 * T - st[1, i] * iom) + st[6, i] * (c1 * T - st[2, i] * iom)
+                          + st[7, i] * (c2 * T - st[3, i] * iom) + st[8, i] * (z * T - st[4, i] * iom)
+                          + st[9, i] * iom)
+                    unc = ok & (ar <= amax)
+                    gp = ga * al if unc else zero
+                    s_o += ga * G if unc else zero
+                    ws = w if ok else zero
+                    s_c0 += st[5, i] * ws
+                    s_c1 += st[6, i] * ws
+                    s_c2 += st[7, i] * ws
+                    s_z += st[8, i] * ws
+                    s_u -= gp * (a * dx + b * dy)
+                    s_v -= gp * (c * dy + b * dx)
+                    s_a += gp * (nhalf * dx * dx)
+                    s_b -= gp * (dx * dy)
+                    s_c += gp * (nhalf * dy * dy)
+                    st[1, i] += c0 * ws
+                    st[2, i] += c1 * ws
+                    st[3, i] += c2 * ws
+                    st[4, i] += z * ws
+                    st[0, i] = T if ok else st[0, i]
+            pair_grads[k, 0] = s_u
+            pair_grads[k, 1] = s_v
+            pair_grads[k, 2] = s_a
+            pair_grads[k, 3] = s_b
+            pair_grads[k, 4] = s_c
+            pair_grads[k, 5] = s_o
+            pair_grads[k, 6] = s_c0
+            pair_grads[k, 7] = s_c1
+            pair_grads[k, 8] = s_c2
+            pair_grads[k, 9] = s_z
+
+
+@njit(parallel=True, cache=True)
+def reduce_pairs(pair_grads, g_offsets, g_pairs, out):
+    """Sum each Gaussian's per-pair gradient rows (Gaussian-major map, so no atomics)."""
+    n = out.shape[0]
+    for g in prange(n):
+        for k in range(10):
+            out[g, k] = 0
+        for q in range(g_offsets[g], g_offsets[g + 1]):
+            p = g_pairs[q]
+            for k in range(10):
+                out[g, k] += pair_grads[p, k]
+
+
+@njit(inline="always")
+def _mm(A, B, out):
+    """out = A @ B for small dense matrices (BLAS calls per Gaussian would cost more than the maths)."""
+    for r in range(A.shape[0]):
+        for c in range(B.shape[1]):
+            acc = A[r, 0] * B[0, c]
+            for k in range(1, A.shape[1]):
+                acc += A[r, k] * B[k, c]
+            out[r, c] = acc
+
+
+@njit(inline="always")
+def _mmT(A, B, out):
+    """out = A @ Bᵀ."""
+    for r in range(A.shape[0]):
+        for c in range(B.shape[0]):
+            acc = A[r, 0] * B[c, 0]
+            for k in range(1, A.shape[1]):
+                acc += A[r, k] * B[c, k]
+            out[r, c] = acc
+
+
+@njit(inline="always")
+def _mTm(A, B, out):
+    """out = Aᵀ @ B."""
+    for r in range(A.shape[1]):
+        for c in range(B.shape[1]):
+            acc = A[0, r] * B[0, c]
+            for k in range(1, A.shape[0]):
+                acc += A[k, r] * B[k, c]
+            out[r, c] = acc
+
+
+@njit(parallel=True, cache=True)
+def project_bwd(means, quats, scales, w2c, cam, visible, cst, g2d,
+                g_means, g_quats, g_scales, g_pose):
+    """Backward of project_fwd: (du, dv, da, db, dc, dz) per Gaussian → means, quats, scales, w2c rows.
+
+    g_pose (N, 12): per-Gaussian dL/dR (row-major 3×3) and dL/dt; summed by the caller.
+    """
+    n = means.shape[0]
+    dt = means.dtype
+    fx, fy = cam[0], cam[1]
+    lxp, lxn, lyp, lyn = cam[4], cam[5], cam[6], cam[7]
+    one, two, zero, half = cst[C_ONE], cst[C_TWO], cst[C_ZERO], cst[C_HALF]
+    R = np.empty((3, 3), dt)
+    for r in range(3):
+        for c in range(3):
+            R[r, c] = w2c[r, c]
+    n_chunks = min(n, 64)
+    for ch in prange(n_chunks):
+        # scratch matrices once per chunk, not per Gaussian
+        Rq = np.empty((3, 3), dt)
+        M = np.empty((3, 3), dt)
+        Sig = np.empty((3, 3), dt)
+        RS = np.empty((3, 3), dt)
+        Sc = np.empty((3, 3), dt)
+        J = np.zeros((2, 3), dt)
+        JS = np.empty((2, 3), dt)
+        G2 = np.empty((2, 2), dt)
+        G2J = np.empty((2, 3), dt)
+        gSc = np.empty((3, 3), dt)
+        gJ = np.empty((2, 3), dt)
+        gR = np.empty((3, 3), dt)
+        tmp = np.empty((3, 3), dt)
+        gSig = np.empty((3, 3), dt)
+        gM = np.empty((3, 3), dt)
+        G = np.empty((3, 3), dt)
+        lo = ch * n // n_chunks
+        hi = (ch + 1) * n // n_chunks
+        for i in range(lo, hi):
+            for k in range(3):
+                g_means[i, k] = zero
+                g_scales[i, k] = zero
+            for k in range(4):
+                g_quats[i, k] = zero
+            for k in range(12):
+                g_pose[i, k] = zero
+            if not visible[i]:
+                continue
+            m0, m1, m2 = means[i, 0], means[i, 1], means[i, 2]
+            px = R[0, 0] * m0 + R[0, 1] * m1 + R[0, 2] * m2 + w2c[0, 3]
+            py = R[1, 0] * m0 + R[1, 1] * m1 + R[1, 2] * m2 + w2c[1, 3]
+            pz = R[2, 0] * m0 + R[2, 1] * m1 + R[2, 2] * m2 + w2c[2, 3]
+            qw, qx, qy, qz = quats[i, 0], quats[i, 1], quats[i, 2], quats[i, 3]
+            qn = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+            qw, qx, qy, qz = qw / qn, qx / qn, qy / qn, qz / qn
+            Rq[0, 0] = one - two * (qy * qy + qz * qz)
+            Rq[0, 1] = two * (qx * qy - qw * qz)
+            Rq[0, 2] = two * (qx * qz + qw * qy)
+            Rq[1, 0] = two * (qx * qy + qw * qz)
+            Rq[1, 1] = one - two * (qx * qx + qz * qz)
+            Rq[1, 2] = two * (qy * qz - qw * qx)
+            Rq[2, 0] = two * (qx * qz - qw * qy)
+            Rq[2, 1] = two * (qy * qz + qw * qx)
+            Rq[2, 2] = one - two * (qx * qx + qy * qy)
+            for r in range(3):
+                for c in range(3):
+                    M[r, c] = Rq[r, c] * scales[i, c]     # M = Rq S, Σ = M Mᵀ
+            _mmT(M, M, Sig)
+            _mm(R, Sig, RS)                              # R Σ
+            _mmT(RS, R, Sc)                              # Σ_c = R Σ Rᵀ
+            rz = one / pz
+            rz2 = rz * rz
+            xr, yr = px * rz, py * rz
+            x_in = (xr >= -lxn) and (xr <= lxp)
+            y_in = (yr >= -lyn) and (yr <= lyp)
+            tx = pz * min(max(xr, -lxn), lxp)
+            ty = pz * min(max(yr, -lyn), lyp)
+            J[0, 0] = fx * rz
+            J[0, 2] = -fx * tx * rz2
+            J[1, 1] = fy * rz
+            J[1, 2] = -fy * ty * rz2
+            _mm(J, Sc, JS)
+            A = JS[0, 0] * J[0, 0] + JS[0, 1] * J[0, 1] + JS[0, 2] * J[0, 2] + cst[C_EPS2D]
+            B = JS[0, 0] * J[1, 0] + JS[0, 1] * J[1, 1] + JS[0, 2] * J[1, 2]
+            C = JS[1, 0] * J[1, 0] + JS[1, 1] * J[1, 1] + JS[1, 2] * J[1, 2] + cst[C_EPS2D]
+            det = A * C - B * B
+            # conic P = Σ2⁻¹; dL/dΣ2 = −P Gp P with Gp the symmetric gradient of P (b sits twice in P)
+            pa, pb, pc = C / det, -B / det, A / det
+            ga, gb, gc = g2d[i, 2], g2d[i, 3] * half, g2d[i, 4]
+            t00 = pa * ga + pb * gb
+            t01 = pa * gb + pb * gc
+            t10 = pb * ga + pc * gb
+            t11 = pb * gb + pc * gc
+            G2[0, 0] = -(t00 * pa + t01 * pb)
+            G2[0, 1] = -(t00 * pb + t01 * pc)
+            G2[1, 0] = -(t10 * pa + t11 * pb)
+            G2[1, 1] = -(t10 * pb + t11 * pc)
+            _mm(G2, J, G2J)
+            _mTm(J, G2J, gSc)                            # dL/dΣ_c = Jᵀ G2 J
+            _mm(G2J, Sc, gJ)                             # dL/dJ = 2 G2 J Σ_c
+            gx = g2d[i, 0] * fx * rz
+            gy = g2d[i, 1] * fy * rz
+            gz = -(g2d[i, 0] * fx * px + g2d[i, 1] * fy * py) * rz2 + g2d[i, 5]
+            gz += two * (-fx * rz2 * gJ[0, 0] - fy * rz2 * gJ[1, 1] + two * fx * tx * rz2 * rz * gJ[0, 2]
+                         + two * fy * ty * rz2 * rz * gJ[1, 2])
+            gtx = -two * fx * rz2 * gJ[0, 2]
+            gty = -two * fy * rz2 * gJ[1, 2]
+            if x_in:
+                gx += gtx
+            else:
+                gz += gtx * (tx * rz)
+            if y_in:
+                gy += gty
+            else:
+                gz += gty * (ty * rz)
+            for k in range(3):                           # p_c = R m + t
+                g_means[i, k] = R[0, k] * gx + R[1, k] * gy + R[2, k] * gz
+            _mm(gSc, RS, gR)                             # dL/dR from Σ_c = R Σ Rᵀ: 2 gΣc R Σ
+            for c in range(3):
+                g_pose[i, c] = two * gR[0, c] + gx * means[i, c]
+                g_pose[i, 3 + c] = two * gR[1, c] + gy * means[i, c]
+                g_pose[i, 6 + c] = two * gR[2, c] + gz * means[i, c]
+            g_pose[i, 9] = gx
+            g_pose[i, 10] = gy
+            g_pose[i, 11] = gz
+            _mTm(R, gSc, tmp)
+            _mm(tmp, R, gSig)                            # dL/dΣ = Rᵀ gΣc R
+            _mm(gSig, M, gM)                             # dL/dM = 2 gΣ M (factor 2 below)
+            for r in range(3):
+                for c in range(3):
+                    G[r, c] = two * gM[r, c] * scales[i, c]
+            for c in range(3):
+                g_scales[i, c] = two * (gM[0, c] * Rq[0, c] + gM[1, c] * Rq[1, c] + gM[2, c] * Rq[2, c])
+            dw = two * (-qz * G[0, 1] + qy * G[0, 2] + qz * G[1, 0] - qx * G[1, 2] - qy * G[2, 0]
+                        + qx * G[2, 1])
+            dx = two * (qy * G[0, 1] + qz * G[0, 2] + qy * G[1, 0] - two * qx * G[1, 1] - qw * G[1, 2]
+                        + qz * G[2, 0] + qw * G[2, 1] - two * qx * G[2, 2])
+            dy = two * (-two * qy * G[0, 0] + qx * G[0, 1] + qw * G[0, 2] + qx * G[1, 0] + qz * G[1, 2]
+                        - qw * G[2, 0] + qz * G[2, 1] - two * qy * G[2, 2])
+            dz = two * (-two * qz * G[0, 0] - qw * G[0, 1] + qx * G[0, 2] + qw * G[1, 0] - two * qz * G[1, 1]
+                        + qy * G[1, 2] + qx * G[2, 0] + qy * G[2, 1])
+            dot = qw * dw + qx * dx + qy * dy + qz * dz
+            g_quats[i, 0] = (dw - qw * dot) / qn
+            g_quats[i, 1] = (dx - qx * dot) / qn
+            g_quats[i, 2] = (dy - qy * dot) / qn
+            g_quats[i, 3] = (dz - qz * dot) / qn
