@@ -159,14 +159,29 @@ def test_write_dng_rejects_bad_input_by_name(tmp_path):
     good = np.full((48, 64), 1000, np.uint16)
     kw = dict(black_level=BLACK, white_level=WHITE, exposure_time=0.01)
     for bayer, word in [(good.astype(np.float32), "uint16"), (np.full((20, 64), 1000, np.uint16), "22"),
-                        (np.full((48, 63), 1000, np.uint16), "even"), (good[..., None], "2-D")]:
+                        (good[..., None], "2-D")]:
         with pytest.raises(ValueError, match=word):
             write_dng(tmp_path / "x.dng", bayer, **kw)
     with pytest.raises(ValueError, match="white_level"):
-        write_dng(tmp_path / "x.dng", good, black_level=BLACK, white_level=900, exposure_time=0.01)
+        write_dng(tmp_path / "x.dng", good, black_level=BLACK, white_level=500, exposure_time=0.01)
+    with pytest.raises(ValueError, match="≤ white_level 4095"):
+        write_dng(tmp_path / "x.dng", good + 4000, black_level=64, white_level=4095, exposure_time=0.01)
     with pytest.raises(ValueError, match="exposure_time"):
         write_dng(tmp_path / "x.dng", good, black_level=BLACK, white_level=WHITE, exposure_time=0)
     assert not list(tmp_path.iterdir())
+
+
+def test_small_and_odd_sizes_decode(tmp_path):
+    """80×45 (16:9 at the smoke width) and 23×23: LibRaw's minimum is 22 px a side, odd sizes are fine."""
+    level = np.array([30000, 20000, 10000])
+    for h, w in ((45, 80), (23, 23)):
+        path = tmp_path / f"{w}x{h}.dng"
+        write_dng(path, mosaic_rggb(np.broadcast_to(level.astype(np.uint16), (h, w, 3))), black_level=BLACK,
+                  white_level=WHITE, exposure_time=0.01)
+        hdr, ldr = decode_raw(path)
+        assert hdr.shape == ldr.shape == (h, w, 3)
+        np.testing.assert_allclose(hdr.reshape(-1, 3), np.broadcast_to((level - BLACK) * 65535 / (WHITE - BLACK),
+                                                                      (h * w, 3)), atol=2)
 
 
 def test_write_dng_is_atomic(tmp_path, monkeypatch):

@@ -64,7 +64,11 @@ def _cmd_verify(args) -> int:
 
 
 def _cmd_synth(args) -> int:
-    from rawslam_exp.data.synth import generate_scene  # written alongside; imported only when asked for
+    try:  # imported only when asked for: the generator is heavier than extract/verify
+        from rawslam_exp.data.synth import generate_scene
+    except ImportError as exc:
+        _err(f"synthetic scene generator unavailable: {exc}")
+        return EXIT_USAGE
 
     kw = {k: v for k, v in dict(frames=args.frames, width=args.width, height=args.height, seed=args.seed).items()
           if v is not None}
@@ -78,7 +82,10 @@ def _cmd_synth(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="python -m rawslam_exp.data", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(
+        prog="python -m rawslam_exp.data", description="Scene-folder tools (RawSLAM release format).",
+        epilog="exit codes: 0 ok; 1 frames failed or verification problems (each listed by file); "
+               "2 missing scene folder / groundtruth.txt or a bad argument")
     sub = ap.add_subparsers(dest="command", required=True)
 
     ex = sub.add_parser("extract", help="decode raw/*.dng into hdr/ (16-bit linear) and ldr/ (8-bit), then verify")

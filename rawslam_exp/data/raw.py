@@ -104,9 +104,9 @@ def dng_bytes(bayer: np.ndarray, *, black_level: int, white_level: int, exposure
     if bayer.dtype != np.uint16:
         raise ValueError(f"bayer: expected dtype uint16 (ADC codes incl. black level), got {bayer.dtype}")
     h, w = bayer.shape
-    if h < MIN_DNG_SIDE or w < MIN_DNG_SIDE or h % 2 or w % 2:
-        raise ValueError(f"bayer: expected even height and width ≥ {MIN_DNG_SIDE} (LibRaw rejects smaller "
-                         f"frames; RGGB needs whole 2×2 cells), got {h}×{w}")
+    if h < MIN_DNG_SIDE or w < MIN_DNG_SIDE:
+        raise ValueError(f"bayer: expected height and width ≥ {MIN_DNG_SIDE} (LibRaw rejects smaller frames as "
+                         f"'not RAW file'), got {h}×{w}")
     if not (0 <= int(black_level) < int(white_level) <= 65535):
         raise ValueError(f"black_level/white_level: expected 0 ≤ black < white ≤ 65535, got "
                          f"{black_level}/{white_level}")
@@ -174,7 +174,8 @@ def write_dng(path, bayer: np.ndarray, *, black_level: int, white_level: int, ex
               iso: int = 100, as_shot_neutral=(1.0, 1.0, 1.0)) -> None:
     """Write an RGGB Bayer mosaic as an uncompressed 16-bit CFA DNG, atomically.
 
-    ``bayer``: (H, W) uint16 ADC codes including the black level (≤ ``white_level``; H, W even, ≥ 22).
+    ``bayer``: (H, W) uint16 ADC codes including the black level (≤ ``white_level``; H, W ≥ 22, odd sizes
+    decode fine).
     Tags: CFA photometric interpretation, CFARepeatPatternDim [2, 2], CFAPattern RGGB, BlackLevel,
     WhiteLevel, ColorMatrix1 = XYZ → linear sRGB (camera = linear sRGB), CalibrationIlluminant1 D65,
     AsShotNeutral, DNGVersion 1.4, ExposureTime (rational, IFD0 and EXIF), ISO (EXIF).
