@@ -285,7 +285,7 @@ def test_cli_lists_truncated_missing_and_undecodable_frames(tmp_path):
     assert any("000002.dng" in line and "missing" in line for line in out.splitlines()), out
     if gpr.is_file():
         assert any("000003.dng" in line and "unsupported" in line.lower() for line in out.splitlines()), out
-    assert "000000" not in proc.stderr  # the good frame is not listed
+    assert "000000.dng" not in out and "/000000.png" not in out  # the good frame is not listed
     assert (scene / "hdr" / "000000.png").is_file()
 
 
