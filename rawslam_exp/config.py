@@ -87,7 +87,7 @@ class WeightingConfig:
     floor: float = 0.1  # paper: delta_floor, w in [0.1, 1.1]
     eps: float = 1e-6
     rgb_boundary_threshold: float = 0.01  # MonoGS: channel sum must exceed this (kept under both weightings)
-    edge_threshold: float = 4.0  # MonoGS: binary Scharr edge mask threshold (weighting=none only)
+    edge_threshold: float = 1.1  # MonoGS (TUM config): binary Scharr edge mask, grad > 1.1 × median grad (weighting=none only)
 
 
 @dataclass

@@ -1,0 +1,417 @@
+"""``backbone=monogs``: MonoGS-style RGB-D Gaussian SLAM on our engine, single process, with every HDR switch.
+
+Follows muskie82/MonoGS (``utils/slam_frontend.py``, ``utils/slam_backend.py``, ``utils/slam_utils.py``,
+``configs/rgbd/tum/base_config.yaml``):
+
+- frame 0 is anchored at its GT pose, seeded from depth and optimised alone (``mapping.init_iters``);
+- tracking starts from the previous pose; one Adam over the SE(3) increment (rotation 0.003, translation 0.001)
+  and the exposure affine a, b (0.01); the increment is folded into the pose after every step and the loop
+  stops when its norm < 1e-4; loss = 0.9 photometric + 0.1 depth (``rawslam_exp.hdr.loss.tracking_loss``);
+- keyframes by covisibility (overlap < 0.9 and translation > 0.05 × median depth, or > 0.08 × median depth),
+  a window of 8 with MonoGS's overlap cut-off and distance heuristic;
+- mapping over the window plus two random older keyframes, refining the first ``pose_window`` window poses
+  at half the tracking rate, isotropy regulariser, periodic pruning of low-opacity and oversized Gaussians.
+
+Deviations, on purpose: pruning spares Gaussians younger than ``prune_every`` mapping iterations (on a CPU
+budget a new keyframe's Gaussians get far fewer iterations than on MonoGS's concurrent GPU backend, so
+MonoGS's opacity threshold would delete them untrained); no clone/split densification and no opacity reset
+(MonoGS's RGB-D backend seeds every keyframe from depth, which is what keeps the map complete).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from enum import Enum
+from typing import Any, Callable, Iterable
+
+import numpy as np
+import torch
+
+from backbones import Backbone, BackboneResult, BackboneStopped
+from rawslam_exp.config import alpha_threshold_for_bits
+from rawslam_exp.data.frame import Frame
+from rawslam_exp.engine.camera import apply_pose_delta, c2w_to_w2c, w2c_to_c2w
+from rawslam_exp.engine.gaussians import GaussianMap
+from rawslam_exp.engine.render import rasterize
+from rawslam_exp.hdr.color import make_color_param
+from rawslam_exp.hdr.loss import (PhotometricConfig, mapping_loss, rgb_boundary_mask, tracking_loss,
+                                  tracking_pixel_weights)
+
+
+def _s(value) -> str:
+    """Config enums come back as Enum members from OmegaConf: record their string value."""
+    return value.value if isinstance(value, Enum) else str(value)
+
+
+def photometric_config(cfg) -> PhotometricConfig:
+    """The HDR-module switches of the composed config, as the loss functions take them."""
+    bb = cfg.backbone
+    return PhotometricConfig(
+        loss=_s(cfg.loss.name), weighting=_s(cfg.weighting.name), ssim_term=bool(cfg.ssim_term),
+        bitdepth=int(cfg.bitdepth.bits), rgb_boundary_threshold=float(cfg.weighting.rgb_boundary_threshold),
+        edge_threshold=float(cfg.weighting.edge_threshold), scharr_eps=float(cfg.weighting.eps),
+        scharr_floor=float(cfg.weighting.floor), tracking_alpha=float(bb.tracking.alpha),
+        mapping_alpha=float(bb.mapping.alpha), isotropy_weight=float(bb.mapping.isotropy_weight))
+
+
+@dataclass
+class View:
+    """A frame the backend may optimise against: its pose and exposure as leaves, its GT, its visibility."""
+
+    index: int
+    w2c: torch.Tensor  # (4, 4), updated in place by folding increments
+    rot: torch.Tensor  # (3,) SE(3) increment leaves (MonoGS cam_rot_delta / cam_trans_delta)
+    trans: torch.Tensor
+    a: torch.Tensor  # (1,) exposure affine exp(a)·I + b
+    b: torch.Tensor
+    image: torch.Tensor
+    depth: torch.Tensor
+    rgb_mask: torch.Tensor  # MonoGS rgb_boundary mask, (1, H, W) bool
+    visibility: torch.Tensor | None = None  # (N,) bool: Gaussians seen from this keyframe
+
+    def tau(self) -> torch.Tensor:
+        return torch.cat([self.trans, self.rot])
+
+    def posed_w2c(self) -> torch.Tensor:
+        return apply_pose_delta(self.w2c, self.tau())
+
+    @torch.no_grad()
+    def fold_increment(self) -> float:
+        """MonoGS ``update_pose``: w2c ← exp(tau)·w2c, tau ← 0; returns |tau| for the convergence test."""
+        tau = self.tau()
+        norm = float(tau.norm())
+        self.w2c.copy_(apply_pose_delta(self.w2c, tau))
+        self.rot.zero_()
+        self.trans.zero_()
+        return norm
+
+
+class MonoGSBackbone(Backbone):
+    name = "monogs"
+
+    def __init__(self, cfg, scene_info, seed):
+        super().__init__(cfg, scene_info, seed)
+        bb = cfg.backbone
+        self.bb = bb
+        self.device = torch.device(_s(cfg.engine.device))
+        self.dtype = torch.float64 if _s(cfg.engine.dtype) == "float64" else torch.float32
+        self.impl = _s(cfg.engine.rasterizer)
+        self.alpha_threshold = alpha_threshold_for_bits(int(cfg.bitdepth.bits))
+        self.pcfg = photometric_config(cfg)
+        self.schedule = str(bb.mapping.schedule)
+        if self.schedule not in ("per_keyframe", "interleaved"):
+            raise ValueError(f"backbone.mapping.schedule: expected per_keyframe or interleaved, got {self.schedule!r}")
+        self.K = scene_info.K.to(self.device, self.dtype)
+        self.W, self.H = scene_info.width, scene_info.height
+        self.gen = torch.Generator(device="cpu").manual_seed(int(seed))
+        self.rng = np.random.default_rng(int(seed))
+        torch.manual_seed(int(seed))
+        color_param = make_color_param(_s(cfg.param.name), **self._color_param_kwargs(cfg))
+        self.map = GaussianMap(color_param, device=self.device, dtype=self.dtype)
+        self.opt = self.map.make_optimizer()
+        self.birth = torch.zeros(0, dtype=torch.long)  # mapping iteration at which each Gaussian was added
+        self.views: dict[int, View] = {}  # keyframes
+        self.window: list[int] = []
+        self.kf_indices: list[int] = []
+        self.kf_opt: torch.optim.Optimizer | None = None
+        self.est_w2c: dict[int, np.ndarray] = {}
+        self.frame_order: list[int] = []
+        self.map_iters = 0
+        self.tracking_s = 0.0
+        self.mapping_s = 0.0
+        self.log: list[dict[str, Any]] = []
+        self.median_depth = 1.0
+        self.early_stop: str | None = None
+
+    @staticmethod
+    def _color_param_kwargs(cfg) -> dict:
+        if _s(cfg.param.name) == "mlp":
+            return {"latent_dim": int(cfg.param.mlp.latent_dim), "hidden": int(cfg.param.mlp.hidden),
+                    "module_lr": float(cfg.param.mlp.lr)}
+        return {}
+
+    # ---------------------------------------------------------------------------------------------- render
+    def _render(self, w2c: torch.Tensor, acts: dict | None = None):
+        acts = acts if acts is not None else self.map.activated()
+        return rasterize(acts["means"], acts["quats"], acts["scales"], acts["opacities"], acts["colors"],
+                         w2c, self.K, self.W, self.H, alpha_threshold=self.alpha_threshold, impl=self.impl)
+
+    def _view(self, frame: Frame, w2c: torch.Tensor) -> View:
+        z3 = lambda: torch.zeros(3, dtype=self.dtype, device=self.device, requires_grad=True)  # noqa: E731
+        z1 = lambda v: torch.full((1,), v, dtype=self.dtype, device=self.device, requires_grad=True)  # noqa: E731
+        image = frame.image.to(self.device, self.dtype)
+        return View(index=frame.index, w2c=w2c.clone(), rot=z3(), trans=z3(), a=z1(0.0), b=z1(0.0), image=image,
+                    depth=frame.depth.to(self.device, self.dtype),
+                    rgb_mask=rgb_boundary_mask(image, self.pcfg.rgb_boundary_threshold))
+
+    # ------------------------------------------------------------------------------------------------- map
+    def _add_gaussians(self, view: View, downsample: int) -> int:
+        valid = view.rgb_mask.reshape(self.H, self.W) & (view.depth > 0)
+        n = self.map.add_from_depth(view.image, view.depth, self.K, w2c_to_c2w(view.w2c.detach()),
+                                    downsample=downsample, mask=valid,
+                                    init_opacity=float(self.bb.map.init_opacity), generator=self.gen,
+                                    kf_id=view.index, optimizer=self.opt)
+        if n:
+            self.birth = torch.cat([self.birth, torch.full((n,), self.map_iters, dtype=torch.long)])
+            for v in self.views.values():
+                if v.visibility is not None:
+                    v.visibility = torch.cat([v.visibility, torch.zeros(n, dtype=torch.bool, device=v.visibility.device)])
+        if len(self.map) > int(self.bb.map.max_gaussians):
+            raise BackboneStopped(f"map exploded: {len(self.map)} Gaussians > backbone.map.max_gaussians "
+                                  f"= {self.bb.map.max_gaussians}")
+        return n
+
+    @torch.no_grad()
+    def _prune(self) -> None:
+        """Low-opacity and oversized Gaussians, sparing the ones too young to have been trained."""
+        acts = self.map.activated()
+        old = (self.map_iters - self.birth) >= int(self.bb.mapping.prune_every)
+        weak = acts["opacities"].reshape(-1).cpu() < float(self.bb.mapping.prune_opacity)
+        big = acts["scales"].max(dim=1).values.cpu() > float(self.bb.mapping.prune_extent) * self._extent()
+        drop = (weak & old) | big
+        if drop.any() and int((~drop).sum()) > 0:
+            keep = ~drop
+            self.map.prune(keep.to(self.device), optimizer=self.opt)
+            self.birth = self.birth[keep]
+            for v in self.views.values():
+                if v.visibility is not None:
+                    v.visibility = v.visibility[keep.to(v.visibility.device)]
+
+    def _extent(self) -> float:
+        """MonoGS uses a fixed camera extent of 6 (``slam.py``); we take the larger of that and the span of
+        keyframe centres, so a long trajectory does not prune its own far walls."""
+        centres = np.stack([w2c_to_c2w(v.w2c.detach()).cpu().numpy()[:3, 3] for v in self.views.values()])
+        return max(6.0, float(np.linalg.norm(centres - centres.mean(0), axis=1).max()) * 1.1)
+
+    def poison_map(self) -> None:
+        with torch.no_grad():
+            self.map.means[0, 0] = float("nan")
+
+    # -------------------------------------------------------------------------------------------- mapping
+    def _map_iteration(self, views: list[View], pose_views: set[int], initial: bool = False) -> dict:
+        acts = self.map.activated()
+        total = 0.0
+        stats = {}
+        for view in views:
+            w2c = view.posed_w2c() if view.index in pose_views else view.w2c
+            out = self._render(w2c, acts)
+            a, b = (0.0, 0.0) if initial else (view.a, view.b)  # MonoGS skips the affine in the initial map
+            loss, stats = mapping_loss(out.color, out.depth, view.image, view.depth, cfg=self.pcfg, a=a, b=b,
+                                       valid=view.rgb_mask)
+            total = total + loss
+            view.visibility = out.visible.detach().clone()
+        total = total + self.pcfg.isotropy_weight * self.map.isotropy_loss()
+        if not torch.isfinite(total):
+            raise BackboneStopped(f"non-finite mapping loss after {self.map_iters} mapping iterations")
+        self.opt.zero_grad(set_to_none=True)
+        if self.kf_opt is not None:
+            self.kf_opt.zero_grad(set_to_none=True)
+        total.backward()
+        self.opt.step()
+        self.map_iters += 1
+        if self.kf_opt is not None and not initial:
+            self.kf_opt.step()
+            for view in views:
+                if view.index in pose_views:
+                    view.fold_increment()
+        if self.map_iters % int(self.bb.mapping.prune_every) == int(self.bb.mapping.prune_offset):
+            self._prune()
+        return stats
+
+    def _make_kf_optimizer(self) -> None:
+        """MonoGS backend: a fresh Adam per keyframe over window poses (half rate) and all window exposures."""
+        tr = self.bb.tracking
+        scale = float(self.bb.mapping.pose_lr_scale)
+        groups = []
+        for pos, idx in enumerate(self.window):
+            v = self.views[idx]
+            if idx == self.kf_indices[0]:
+                continue  # the anchor frame stays fixed (MonoGS skips uid 0)
+            if pos < int(self.bb.mapping.pose_window):
+                groups += [{"params": [v.rot], "lr": float(tr.lr_rot) * scale},
+                           {"params": [v.trans], "lr": float(tr.lr_trans) * scale}]
+            groups += [{"params": [v.a], "lr": float(tr.lr_exposure)}, {"params": [v.b], "lr": float(tr.lr_exposure)}]
+        self.kf_opt = torch.optim.Adam(groups) if groups else None
+
+    def _pose_views(self) -> set[int]:
+        anchor = self.kf_indices[0]
+        return {i for i in self.window[: int(self.bb.mapping.pose_window)] if i != anchor}
+
+    def _map(self, iters: int) -> None:
+        if not self.window or iters <= 0:
+            return
+        t0 = time.perf_counter()
+        window_views = [self.views[i] for i in self.window]
+        older = [i for i in self.views if i not in set(self.window)]
+        pose_views = self._pose_views() if not bool(self.bb.tracking.use_gt_poses) else set()
+        for _ in range(iters):
+            extra = []
+            if older:
+                pick = self.rng.permutation(len(older))[: int(self.bb.mapping.random_keyframes)]
+                extra = [self.views[older[k]] for k in pick]
+            self._map_iteration(window_views + extra, pose_views)
+        for i in self.window:
+            self.est_w2c[i] = self.views[i].w2c.detach().cpu().double().numpy()
+        self.mapping_s += time.perf_counter() - t0
+
+    # ------------------------------------------------------------------------------------------- keyframes
+    def _overlap(self, vis: torch.Tensor, kf: View) -> float:
+        other = kf.visibility
+        union = (vis | other).sum()
+        return float((vis & other).sum()) / max(1, int(union))
+
+    def _is_keyframe(self, idx: int, w2c: torch.Tensor, vis: torch.Tensor) -> bool:
+        kcfg = self.bb.keyframes
+        last = self.views[self.window[0]]
+        dist = float(torch.linalg.norm((w2c @ torch.linalg.inv(last.w2c))[:3, 3]))
+        ratio = self._overlap(vis, last)
+        check_time = (idx - last.index) >= int(kcfg.interval)
+        create = (ratio < float(kcfg.overlap) and dist > float(kcfg.min_translation) * self.median_depth) or \
+            dist > float(kcfg.translation) * self.median_depth
+        if len(self.window) < int(kcfg.window):
+            create = check_time and ratio < float(kcfg.overlap)
+        if self.schedule == "per_keyframe":  # MonoGS single_thread
+            create = check_time and create
+        return create
+
+    def _add_to_window(self, idx: int, vis: torch.Tensor) -> None:
+        """MonoGS ``add_to_window``: drop the lowest-overlap keyframe below the cut-off, then, if the window is
+        still too large, the one that is closest to the others and farthest from the current frame."""
+        keep_first = 2
+        window = [idx] + self.window
+        cur = self.views[idx]
+        to_remove = []
+        for kf_idx in window[keep_first:]:
+            other = self.views[kf_idx].visibility
+            inter = float((vis & other).sum())
+            denom = max(1, min(int(vis.sum()), int(other.sum())))
+            if inter / denom <= float(self.bb.keyframes.cutoff):
+                to_remove.append(kf_idx)
+        if to_remove:
+            window.remove(to_remove[-1])
+        if len(window) > int(self.bb.keyframes.window):
+            cur_c2w = torch.linalg.inv(cur.w2c)
+            scores = []
+            for i in window[keep_first:]:
+                wi = self.views[i].w2c
+                inv = sum(1.0 / (float(torch.linalg.norm((wi @ torch.linalg.inv(self.views[j].w2c))[:3, 3])) + 1e-6)
+                          for j in window[keep_first:] if j != i)
+                scores.append(float(torch.linalg.norm((wi @ cur_c2w)[:3, 3])) ** 0.5 * inv)
+            window.remove(window[keep_first + int(np.argmax(scores))])
+        self.window = window
+
+    # ------------------------------------------------------------------------------------------- tracking
+    def _median_depth(self, depth: torch.Tensor, alpha: torch.Tensor) -> float:
+        d = depth.detach().reshape(-1)
+        valid = (d > 0) & (alpha.detach().reshape(-1) > 0.95)
+        return float(d[valid].median()) if bool(valid.any()) else self.median_depth
+
+    def _track(self, view: View) -> dict:
+        tr = self.bb.tracking
+        opt = torch.optim.Adam([{"params": [view.rot], "lr": float(tr.lr_rot)},
+                                {"params": [view.trans], "lr": float(tr.lr_trans)},
+                                {"params": [view.a], "lr": float(tr.lr_exposure)},
+                                {"params": [view.b], "lr": float(tr.lr_exposure)}])
+        weights = tracking_pixel_weights(view.image, self.pcfg)
+        with torch.no_grad():
+            acts = {k: v.detach() for k, v in self.map.activated().items()}
+        stats, out, iters = {}, None, 0
+        for iters in range(1, int(tr.iters) + 1):
+            out = self._render(view.posed_w2c(), acts)
+            loss, stats = tracking_loss(out.color, out.depth, view.image, view.depth, cfg=self.pcfg, a=view.a,
+                                        b=view.b, opacity=out.alpha, pixel_weights=weights)
+            if not torch.isfinite(loss):
+                raise BackboneStopped(f"non-finite tracking loss at frame {view.index}")
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            if view.fold_increment() < float(tr.converged_threshold):
+                break
+        if not bool(torch.isfinite(view.w2c).all()):
+            raise BackboneStopped(f"non-finite pose at frame {view.index}")
+        with torch.no_grad():
+            out = self._render(view.w2c, acts)
+        self.median_depth = self._median_depth(out.depth, out.alpha)
+        stats["iters"] = iters
+        stats["visible"] = out.visible.detach().clone()
+        return stats
+
+    # --------------------------------------------------------------------------------------------- public
+    def process(self, frame: Frame) -> dict[str, Any]:
+        t_start = time.perf_counter()
+        gt_w2c = c2w_to_w2c(frame.pose_c2w.to(self.device, self.dtype))
+        mapping_before = self.mapping_s
+        row: dict[str, Any] = {"frame": frame.index}
+        if not self.views:
+            view = self._view(frame, gt_w2c)  # MonoGS anchors frame 0 at its GT pose
+            self.views[frame.index] = view
+            self.kf_indices.append(frame.index)
+            self.window = [frame.index]
+            t0 = time.perf_counter()
+            self._add_gaussians(view, int(self.bb.map.downsample_init))
+            for _ in range(int(self.bb.mapping.init_iters)):
+                self._map_iteration([view], set(), initial=True)
+            self.mapping_s += time.perf_counter() - t0
+            row.update(iters=0, keyframe=1)
+        else:
+            prev = self.frame_order[-1]
+            start = gt_w2c if bool(self.bb.tracking.use_gt_poses) else \
+                torch.as_tensor(self.est_w2c[prev], dtype=self.dtype, device=self.device)
+            view = self._view(frame, start)
+            t0 = time.perf_counter()
+            if bool(self.bb.tracking.use_gt_poses):
+                with torch.no_grad():
+                    out = self._render(view.w2c)
+                self.median_depth = self._median_depth(out.depth, out.alpha)
+                stats = {"iters": 0, "visible": out.visible.detach().clone()}
+            else:
+                stats = self._track(view)
+            self.tracking_s += time.perf_counter() - t0
+            vis = stats.pop("visible")
+            is_kf = self._is_keyframe(frame.index, view.w2c, vis)
+            if is_kf:
+                view.visibility = vis
+                self.views[frame.index] = view
+                self.kf_indices.append(frame.index)
+                self._add_to_window(frame.index, vis)
+                t0 = time.perf_counter()
+                self._add_gaussians(view, int(self.bb.map.downsample))
+                self.mapping_s += time.perf_counter() - t0
+                self._make_kf_optimizer()
+                self._map(int(self.bb.mapping.iters) if self.schedule == "per_keyframe"
+                          else int(self.bb.mapping.keyframe_iters))
+            if self.schedule == "interleaved":
+                self._map(int(self.bb.mapping.interleaved_iters))
+            row.update({k: v for k, v in stats.items() if v is not None})
+            row["keyframe"] = int(is_kf)
+        self.est_w2c[frame.index] = view.w2c.detach().cpu().double().numpy()
+        if frame.index not in self.frame_order:
+            self.frame_order.append(frame.index)
+        if not self.map.is_finite():
+            raise BackboneStopped(f"non-finite map state after frame {frame.index}")
+        row.update(exposure_a=float(view.a.detach()), exposure_b=float(view.b.detach()), n_gaussians=len(self.map),
+                   n_keyframes=len(self.kf_indices), mapping_ms=(self.mapping_s - mapping_before) * 1e3,
+                   ms=(time.perf_counter() - t_start) * 1e3)
+        self.log.append(row)
+        return row
+
+    @torch.no_grad()
+    def render(self, index: int) -> dict[str, np.ndarray]:
+        """The final map at frame ``index``'s estimated pose, without the exposure affine (evaluation)."""
+        w2c = torch.as_tensor(self.est_w2c[index], dtype=self.dtype, device=self.device)
+        out = self._render(w2c)
+        return {"color": out.color.float().cpu().numpy(), "depth": out.depth.float().cpu().numpy().reshape(self.H, self.W)}
+
+    def result(self, render_indices: Iterable[int] | Callable[[list[int]], Iterable[int]] = ()) -> BackboneResult:
+        if callable(render_indices):
+            render_indices = render_indices(list(self.kf_indices))
+        est = np.stack([np.linalg.inv(self.est_w2c[i]) for i in self.frame_order]) if self.frame_order \
+            else np.zeros((0, 4, 4))
+        finite = bool(np.isfinite(est).all()) and self.map.is_finite()
+        renders = {}
+        if finite and self.frame_order:
+            renders = {int(i): self.render(int(i)) for i in render_indices if int(i) in self.est_w2c}
+        return BackboneResult(est_c2w=est, frame_indices=list(self.frame_order), keyframes=list(self.kf_indices),
+                              renders=renders, n_gaussians=len(self.map), tracking_s=self.tracking_s,
+                              mapping_s=self.mapping_s, frame_log=self.log, early_stop_reason=self.early_stop,
+                              finite=finite)

@@ -1,0 +1,228 @@
+"""One seed of one configuration, start to finish: frames → backbone → evaluation → run directory.
+
+``run_seed`` never raises for a failed run: a crash, an early stop or a failure by the rule becomes the
+``failed`` status with its reason, and the run directory (the contract in DESIGN.md) is written before anything
+is sent to MLflow. The job level (``rawslam_exp.app``) runs each seed in its own process and logs the result.
+"""
+from __future__ import annotations
+
+import csv
+import os
+import platform
+import signal
+import time
+import traceback
+from dataclasses import dataclass, field
+from enum import Enum
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import torch
+from omegaconf import DictConfig, OmegaConf
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+from backbones import BackboneStopped, SceneInfo, make_backbone
+from rawslam_exp.console import console
+from rawslam_exp.data.poses import write_tum_trajectory
+from rawslam_exp.eval.evaluate import EvalOutcome, evaluate_result, render_indices_for
+
+#: frame at which on-demand faults fire (fault=backbone_exception | nan_map | kill), clamped to the stream
+FAULT_FRAME = 3
+
+
+def _s(value) -> str:
+    return value.value if isinstance(value, Enum) else str(value)
+
+
+def set_threads(cfg: DictConfig) -> int:
+    """Torch and numba threads for this process (``engine.threads``; default: leave the library's choice)."""
+    n = cfg.engine.threads
+    if n:
+        torch.set_num_threads(int(n))
+        try:
+            import numba
+
+            numba.set_num_threads(min(int(n), numba.config.NUMBA_NUM_THREADS))
+        except Exception:  # numba absent or its layer refuses: torch threads still apply
+            pass
+    return torch.get_num_threads()
+
+
+@dataclass
+class SeedOutcome:
+    seed: int
+    status: str
+    reason: str | None
+    metrics: dict[str, float] = field(default_factory=dict)
+    reasons: dict[str, str] = field(default_factory=dict)
+    seed_dir: Path | None = None
+
+
+def open_configured_scene(cfg: DictConfig):
+    from rawslam_exp.data.scene import open_scene
+
+    return open_scene(cfg.scene, bitdepth=int(cfg.bitdepth.bits), width=int(cfg.engine.width),
+                      height=cfg.engine.height, cache_dir=cfg.engine.cache_dir)
+
+
+def scene_info(scene) -> SceneInfo:
+    return SceneInfo(width=scene.width, height=scene.height, K=torch.as_tensor(scene.K, dtype=torch.float32),
+                     bitdepth=scene.bitdepth, n_frames=len(scene.frames), dataset=scene.dataset, name=scene.name)
+
+
+def warm_up_kernels(cfg: DictConfig) -> None:
+    """Compile (or load from numba's cache) the fast rasterizer outside the timed loop: FPS excludes JIT."""
+    if _s(cfg.engine.rasterizer) != "fast" or _s(cfg.engine.device) != "cpu":
+        return
+    from rawslam_exp.engine.render import fast
+
+    if hasattr(fast, "warm_up"):
+        fast.warm_up()
+
+
+def _progress() -> Progress:
+    return Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+                    TextColumn("{task.fields[info]}"), TimeRemainingColumn(), console=console, transient=False)
+
+
+def run_frames(cfg: DictConfig, scene, backbone, *, progress: bool = True, label: str = "") -> str | None:
+    """Feed every frame to the backbone; returns the early-stop reason, if any. Faults fire here."""
+    fault = _s(cfg.fault)
+    n = len(scene.frames)
+    fault_at = min(FAULT_FRAME, max(0, n - 1))
+    t0 = time.perf_counter()
+    bar = _progress() if progress else None
+    task = bar.add_task(label or "frames", total=n, info="") if bar else None
+    try:
+        if bar:
+            bar.start()
+        for i, frame in enumerate(scene.frames):
+            if i == fault_at and fault == "backbone_exception":
+                raise RuntimeError(f"injected fault: exception inside the backbone at frame {i}")
+            if i == fault_at and fault == "kill":
+                os.kill(os.getpid(), signal.SIGKILL)
+            try:
+                row = backbone.process(frame)
+            except BackboneStopped as stop:
+                return str(stop)
+            if i == fault_at and fault == "nan_map":
+                backbone.poison_map()
+            if bar:
+                fps = (i + 1) / max(1e-9, time.perf_counter() - t0)
+                loss = row.get("loss")
+                bar.update(task, advance=1, info=f"{fps:5.2f} fps  loss {loss if loss is None else f'{loss:.4f}'}  "
+                           f"G {row.get('n_gaussians', 0)}  KF {row.get('n_keyframes', 1)}")
+    finally:
+        if bar:
+            bar.stop()
+    return None
+
+
+def _write_frames_csv(path: Path, rows: list[dict[str, Any]]) -> None:
+    keys: list[str] = []
+    for r in rows:
+        keys += [k for k in r if k not in keys]
+    with open(path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=keys)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: r.get(k, "") for k in keys})
+
+
+def save_render_png(path: Path, color: np.ndarray, bitdepth: int) -> None:
+    """A linear render as PNG at the run's bit depth (16-bit runs keep 16 bits; the paper's render saving)."""
+    img = np.clip(np.asarray(color, dtype=np.float64).transpose(1, 2, 0), 0.0, 1.0)
+    scale, dtype = (65535.0, np.uint16) if bitdepth == 16 else (255.0, np.uint8)
+    cv2.imwrite(str(path), cv2.cvtColor((img * scale + 0.5).astype(dtype), cv2.COLOR_RGB2BGR))
+
+
+def write_outputs(seed_dir: Path, scene, result, outcome: EvalOutcome, *, max_renders: int = 3) -> None:
+    """Trajectories (TUM, all processed frames), keyframes, per-frame log, renders and figures."""
+    idx = list(result.frame_indices)
+    ts = np.asarray(scene.timestamps)[idx]
+    if idx:
+        write_tum_trajectory(seed_dir / "traj_est.txt", ts, result.est_c2w)
+        write_tum_trajectory(seed_dir / "traj_gt.txt", ts, np.asarray(scene.gt_c2w)[idx])
+    (seed_dir / "keyframes.txt").write_text("".join(f"{k}\n" for k in result.keyframes))
+    _write_frames_csv(seed_dir / "frames.csv", result.frame_log)
+    if result.renders:
+        (seed_dir / "renders").mkdir(exist_ok=True)
+        ids = sorted(result.renders)
+        for i in ids[:: max(1, len(ids) // max_renders)][:max_renders]:
+            save_render_png(seed_dir / "renders" / f"{i:06d}.png", result.renders[i]["color"], scene.bitdepth)
+    try:
+        from rawslam_exp.figures import exposure_sweep_figure, trajectory_figure
+
+        (seed_dir / "figures").mkdir(exist_ok=True)
+        if idx and np.isfinite(result.est_c2w).all():
+            trajectory_figure(seed_dir / "figures" / "trajectory.png", np.asarray(scene.gt_c2w)[idx],
+                              result.est_c2w, title=f"{scene.dataset}/{scene.name}")
+        if result.renders and scene.bitdepth == 16:
+            i = sorted(result.renders)[len(result.renders) // 2]
+            exposure_sweep_figure(seed_dir / "figures" / "exposure_sweep.png", result.renders[i]["color"],
+                                  scene.frames[i].image.numpy())
+    except Exception as exc:  # a figure never costs a result
+        (seed_dir / "figures_error.txt").write_text(f"{type(exc).__name__}: {exc}\n")
+
+
+def environment_text(threads: int) -> str:
+    """What ran it: interpreter, CPU, threads and the installed packages (pip freeze)."""
+    from importlib import metadata
+
+    pkgs = sorted(f"{d.metadata['Name']}=={d.version}" for d in metadata.distributions() if d.metadata["Name"])
+    return "\n".join([f"python {platform.python_version()}", f"platform {platform.platform()}",
+                      f"cpu {platform.processor() or platform.machine()} x{os.cpu_count()}",
+                      f"torch_threads {threads}", f"torch {torch.__version__}", "", *pkgs]) + "\n"
+
+
+def run_seed(cfg: DictConfig, seed: int, seed_dir: str | Path, *, progress: bool = True) -> SeedOutcome:
+    """Run one seed into ``seed_dir``; never raises for a failed run."""
+    from rawslam_exp.records.rundir import write_json, write_status
+
+    seed_dir = Path(seed_dir)
+    seed_dir.mkdir(parents=True, exist_ok=True)
+    (seed_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
+    write_status(seed_dir, status="running", reason=None, seed=seed, finished=None)
+    threads = set_threads(cfg)
+    (seed_dir / "env.txt").write_text(environment_text(threads))
+    torch.manual_seed(seed)
+    np.random.seed(seed)
+    scene = result = None
+    crashed = None
+    try:
+        scene = open_configured_scene(cfg)
+        backbone = make_backbone(str(cfg.backbone.name), cfg, scene_info(scene), seed)
+        warm_up_kernels(cfg)
+        early = run_frames(cfg, scene, backbone, progress=progress, label=f"seed {seed}")
+        result = backbone.result(render_indices_for(len(scene.frames), int(cfg.eval.every)))
+        if early:
+            result.early_stop_reason = early
+    except Exception as exc:
+        crashed = f"{type(exc).__name__}: {exc}"
+        (seed_dir / "traceback.txt").write_text(traceback.format_exc())
+    reasons: dict[str, str] = {}
+    if result is not None and scene is not None:
+        lpips_scorer, why = _lpips(cfg)
+        if why:
+            reasons["lpips"] = why
+        outcome = evaluate_result(result, scene, fail_ate_m=cfg.scene.fail_ate_m, eval_every=int(cfg.eval.every),
+                                  lpips=lpips_scorer, crashed_reason=crashed)
+        outcome.reasons.update(reasons)
+        write_outputs(seed_dir, scene, result, outcome)
+    else:
+        outcome = EvalOutcome(metrics={}, status="failed", reason=f"crashed: {crashed}", reasons=reasons)
+    outcome.metrics["torch_threads"] = float(threads)
+    write_json(seed_dir, "metrics.json", outcome.metrics)
+    write_json(seed_dir, "absent_metrics.json", outcome.reasons)
+    write_status(seed_dir, status=outcome.status, reason=outcome.reason, seed=seed,
+                 finished=time.strftime("%Y-%m-%dT%H:%M:%S"))
+    return SeedOutcome(seed=seed, status=outcome.status, reason=outcome.reason, metrics=outcome.metrics,
+                       reasons=outcome.reasons, seed_dir=seed_dir)
+
+
+def _lpips(cfg: DictConfig):
+    from rawslam_exp.eval.lpips import load_lpips
+
+    return load_lpips(cfg.eval.lpips_weights)
