@@ -170,6 +170,10 @@ def register_configs() -> None:
     cs.store(group="weighting", name="weighting_schema", node=WeightingConfig)
     cs.store(group="bitdepth", name="bitdepth_schema", node=BitdepthConfig)
     cs.store(group="scene", name="scene_schema", node=SceneConfig)
+    from backbones.schemas import SCHEMAS
+
+    for name, node in SCHEMAS.items():
+        cs.store(group="backbone", name=name, node=node)
 
 
 def alpha_threshold_for_bits(bits: int) -> float:

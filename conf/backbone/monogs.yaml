@@ -1,5 +1,8 @@
 # MonoGS-style RGB-D SLAM, single process. Values follow MonoGS configs/rgbd/tum/base_config.yaml unless a
 # comment says why they differ (mostly: our frames are 160 px wide instead of 640, so pixel-count knobs shrink).
+defaults:
+  - monogs_schema
+
 name: monogs
 tracking:
   iters: 100              # MonoGS tracking_itr_num
