@@ -267,7 +267,7 @@ def test_isotropy_loss_hand_value():
     assert m.isotropy_loss().item() == pytest.approx((1 + 0 + 1 + 0 + 0 + 0) / 6)
     m.isotropy_loss().backward()
     assert torch.isfinite(m.log_scales.grad).all()
-    assert float(GaussianMap("log").isotropy_loss()) == 0.0
+    assert GaussianMap("log").isotropy_loss().item() == 0.0
 
 
 # ---------------------------------------------------------------------------------------------------------

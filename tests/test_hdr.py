@@ -89,7 +89,7 @@ def test_log_gradient_identity_dL_df_equals_dL_dc_times_c():
 
 def test_mlp_initial_output_is_pixel_colour_and_trains():
     torch.manual_seed(0)
-    p = make_color_param("mlp", dim=8, hidden=32).double()
+    p = make_color_param("mlp", latent_dim=8, hidden=32).double()
     rgb = _img(1, (40, 3), 0.001, 1.5)
     f = p.init_features(rgb)
     assert f.shape == (40, 8)

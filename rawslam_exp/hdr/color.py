@@ -101,7 +101,7 @@ class LogColor(ColorParam):
 class MLPColor(ColorParam):
     """LE3D-style colour MLP with exponential output (``param=mlp``; supplementary "MLP-based color").
 
-    ``c = exp(f[:, :3] + g(f ⊕ d))`` where ``f`` is a per-Gaussian latent of width ``dim`` (default 8),
+    ``c = exp(f[:, :3] + g(f ⊕ d))`` where ``f`` is a per-Gaussian latent of width ``latent_dim`` (default 8),
     ``g`` a three-layer MLP (``hidden`` = 32, ReLU) and ``d`` the optional unit view direction
     (``use_view_dir=False`` by default; pass ``view_dirs=(N, 3)`` to :meth:`colors` when on).
 
@@ -114,11 +114,11 @@ class MLPColor(ColorParam):
     name = "mlp"
     module_lr = 1e-3
 
-    def __init__(self, dim: int = 8, hidden: int = 32, use_view_dir: bool = False, module_lr: float = 1e-3):
+    def __init__(self, latent_dim: int = 8, hidden: int = 32, use_view_dir: bool = False, module_lr: float = 1e-3):
         super().__init__()
-        if dim < 3:
-            raise ValueError(f"param=mlp: dim must be ≥ 3 (the first three latents carry log c), got {dim}")
-        self.dim = int(dim)
+        if latent_dim < 3:
+            raise ValueError(f"param=mlp: latent_dim must be ≥ 3 (the first three carry log c), got {latent_dim}")
+        self.dim = int(latent_dim)
         self.use_view_dir = bool(use_view_dir)
         self.module_lr = float(module_lr)
         n_in = self.dim + (3 if self.use_view_dir else 0)
