@@ -284,7 +284,7 @@ def test_activated_shapes_and_isotropic_map():
     img, depth = _frame(4, 4)
     iso.add_from_depth(img.float(), depth.float(), K.float(), torch.eye(4), downsample=1, sampling="stride")
     assert iso.log_scales.shape == (16, 1) and iso.scales.shape == (16, 3)
-    assert float(iso.isotropy_loss()) == 0.0
+    assert iso.isotropy_loss().item() == 0.0
 
 
 def test_is_finite_detects_nan_and_state_dict_round_trip():

@@ -15,7 +15,7 @@ from rawslam_exp.hdr import (C0, COLOR_PARAMS, PhotometricConfig, depth_l1, expo
                              log_color_activation, log_color_init, make_color_param, mapping_loss,
                              mapping_photometric_loss, monogs_edge_mask, reinhard, reinhard_l1_loss,
                              rgb_boundary_mask, rgb_to_sh, scharr_gradient_magnitude, scharr_weight, sh_to_rgb,
-                             ssim_term, tonemap_for_ssim, tracking_loss, tracking_photometric_loss,
+                             ssim_map, ssim_term, tonemap_for_ssim, tracking_loss, tracking_photometric_loss,
                              tracking_pixel_weights)
 
 D64 = torch.float64
@@ -235,6 +235,17 @@ def test_monogs_edge_mask_drops_gradients_next_to_dark_pixels():
 
 # ---------------------------------------------------------------------------------------------------------
 # SSIM term
+
+
+@pytest.mark.parametrize("dtype,tol", [(torch.float64, 1e-12), (torch.float32, 1e-5)])
+def test_ssim_map_equals_kornia(dtype, tol):
+    x, y = _img(23, (2, 3, 19, 27)).to(dtype), _img(24, (2, 3, 19, 27)).to(dtype)
+    assert (ssim_map(x, y) - kornia.metrics.ssim(x, y, 11)).abs().max() <= tol
+    xr = x.clone().requires_grad_(True)
+    xk = x.clone().requires_grad_(True)
+    ssim_map(xr, y).sum().backward()
+    kornia.metrics.ssim(xk, y, 11).sum().backward()
+    assert torch.allclose(xr.grad, xk.grad, rtol=1e-4 if dtype == torch.float32 else 1e-10, atol=tol)
 
 
 def test_ssim_term_values_not_doubled():

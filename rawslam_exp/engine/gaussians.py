@@ -315,7 +315,7 @@ class GaussianMap:
         """Insert Gaussians back-projected from valid depth pixels (MonoGS ``create_pcd_from_image_and_depth``).
 
         Pixels: valid depth (``> 0``, ∧ ``mask``). ``sampling="random"`` keeps ``int(n_valid / downsample)``
-        of them chosen by ``torch.randperm`` with ``generator`` (MonoGS: Open3D ``random_down_sample(1 /
+        of them chosen by ``torch.randperm`` with ``generator`` (a CPU ``torch.Generator``; MonoGS: Open3D ``random_down_sample(1 /
         pcd_downsample)``; 128 per keyframe, 32 for the first frame); ``"stride"`` keeps every
         ``downsample``-th valid pixel in raster order (deterministic without a generator).
         Colour: the pixel's linear value through ``color_param.init_features`` (MonoGS quantises the

@@ -27,6 +27,7 @@ from typing import Callable
 
 import kornia
 import torch
+import torch.nn.functional as nn_f
 from torch import Tensor
 
 from .tonemap import exposure_affine, reinhard, tonemap_for_ssim
@@ -53,7 +54,7 @@ def _masked_mean(x: Tensor, mask: Tensor | None) -> Tensor:
     if mask is None:
         return x.mean()
     m = mask.to(x.dtype)
-    count = (m.expand_as(x)).sum()
+    count = m.sum() * (x.numel() / m.numel())  # broadcasting replicates each mask entry equally
     return (x * m).sum() / count.clamp_min(1.0)
 
 
@@ -182,18 +183,48 @@ def monogs_edge_mask(gt: Tensor, edge_threshold: float = 1.1, eps: float = 0.01)
 # --------------------------------------------------------------------------------------------------------
 # SSIM term
 
-#: SSIM window (3DGS / kornia convention).
+#: SSIM window (3DGS / kornia convention) and Gaussian sigma; constants C1 = (0.01·L)², C2 = (0.03·L)², L = 1.
 SSIM_WINDOW = 11
+SSIM_SIGMA = 1.5
+
+
+def _gaussian_1d(window: int, sigma: float, like: Tensor) -> Tensor:
+    x = torch.arange(window, dtype=torch.float64) - window // 2
+    g = torch.exp(-x * x / (2.0 * sigma * sigma))
+    return (g / g.sum()).to(dtype=like.dtype, device=like.device)
+
+
+def ssim_map(x: Tensor, y: Tensor, window: int = SSIM_WINDOW, sigma: float = SSIM_SIGMA) -> Tensor:
+    """Per-pixel SSIM of (B, C, H, W) images, identical to ``kornia.metrics.ssim(x, y, 11)`` (Gaussian
+    window σ = 1.5, reflect border, max_val 1, eps 1e-12; equal to float64 round-off, tested).
+
+    Why not call kornia: it filters the five local moments in five separate calls; stacking them into one
+    grouped separable convolution is ~2× faster on CPU, and SSIM runs in every tracking iteration.
+    """
+    C = x.shape[1]
+    k = _gaussian_1d(window, sigma, x)
+    p = window // 2
+    st = torch.cat([x, y, x * x, y * y, x * y], dim=1)
+    n = st.shape[1]
+    st = nn_f.pad(st, (p, p, p, p), mode="reflect")
+    st = nn_f.conv2d(st, k.view(1, 1, 1, window).expand(n, 1, 1, window), groups=n)
+    st = nn_f.conv2d(st, k.view(1, 1, window, 1).expand(n, 1, window, 1), groups=n)
+    mx, my, mxx, myy, mxy = st.split(C, dim=1)
+    mx2, my2, mxmy = mx * mx, my * my, mx * my
+    c1, c2 = 0.01 ** 2, 0.03 ** 2
+    num = (2.0 * mxmy + c1) * (2.0 * (mxy - mxmy) + c2)
+    den = (mx2 + my2 + c1) * ((mxx - mx2) + (myy - my2) + c2)
+    return num / (den + 1e-12)
 
 
 def ssim_dissimilarity(x: Tensor, y: Tensor, valid: Tensor | None = None) -> Tensor:
-    """``L_SSIM = ½(1 − SSIM(x, y))``, 11×11 Gaussian window (kornia), mean over valid pixels.
+    """``L_SSIM = ½(1 − SSIM(x, y))``, 11×11 Gaussian window, mean over valid pixels.
 
-    kornia's ``ssim_loss`` map is already ``(1 − SSIM)/2`` (clamped to [0, 1]); it is not halved again.
+    The same map as kornia's ``ssim_loss`` (``clamp((1 − SSIM)/2, 0, 1)``): the ½ is applied once.
     """
     xb, squeeze = _batched(x)
     yb, _ = _batched(y)
-    smap = kornia.losses.ssim_loss(xb, yb, SSIM_WINDOW, max_val=1.0, reduction="none")
+    smap = torch.clamp((1.0 - ssim_map(xb, yb)) / 2.0, 0.0, 1.0)
     if squeeze:
         smap = smap[0]
     return _masked_mean(smap, _as_mask(valid, smap))
@@ -316,7 +347,8 @@ def tracking_photometric_loss(
     either) → mask (``valid`` ∧ weighting mask) and weight → mean over the kept pixels. The weighted mean
     is Σ m·w·r / Σ m, so it scales with mean(w) against the depth term: ``stats`` logs it.
 
-    ``pixel_weights``: precomputed :func:`tracking_pixel_weights` (else computed here from ``gt``).
+    ``pixel_weights``: precomputed :func:`tracking_pixel_weights` (else computed here from ``gt``); pass
+    ``valid`` to that function then — here it only restricts the SSIM term when weights are given.
     Returns ``(loss, stats)``, stats = ``masked_fraction`` (kept pixels / all pixels), ``mean_weight``
     (mean w over kept pixels; 1 for ``weighting=none``), ``l_photo`` and ``l_ssim`` (½(1 − SSIM), NaN-free,
     None when the SSIM term is off), as floats.
