@@ -122,6 +122,12 @@ class MonoGSBackbone(Backbone):
         self.log: list[dict[str, Any]] = []
         self.median_depth = 1.0
         self.early_stop: str | None = None
+        self.iteration_scale = float(cfg.engine.get("iteration_scale", 1.0))
+
+    def _iters(self, n) -> int:
+        """An iteration count scaled by ``engine.iteration_scale`` (debug=smoke), never below 1 unless 0."""
+        n = int(n)
+        return 0 if n == 0 else max(1, int(round(n * self.iteration_scale)))
 
     @staticmethod
     def _color_param_kwargs(cfg) -> dict:
@@ -316,7 +322,7 @@ class MonoGSBackbone(Backbone):
         with torch.no_grad():
             acts = {k: v.detach() for k, v in self.map.activated().items()}
         stats, out, iters = {}, None, 0
-        for iters in range(1, int(tr.iters) + 1):
+        for iters in range(1, self._iters(tr.iters) + 1):
             out = self._render(view.posed_w2c(), acts)
             loss, stats = tracking_loss(out.color, out.depth, view.image, view.depth, cfg=self.pcfg, a=view.a,
                                         b=view.b, opacity=out.alpha, pixel_weights=weights)
@@ -349,7 +355,7 @@ class MonoGSBackbone(Backbone):
             self.window = [frame.index]
             t0 = time.perf_counter()
             self._add_gaussians(view, int(self.bb.map.downsample_init))
-            for _ in range(int(self.bb.mapping.init_iters)):
+            for _ in range(self._iters(self.bb.mapping.init_iters)):
                 self._map_iteration([view], set(), initial=True)
             self.mapping_s += time.perf_counter() - t0
             row.update(iters=0, keyframe=1)
@@ -378,10 +384,10 @@ class MonoGSBackbone(Backbone):
                 self._add_gaussians(view, int(self.bb.map.downsample))
                 self.mapping_s += time.perf_counter() - t0
                 self._make_kf_optimizer()
-                self._map(int(self.bb.mapping.iters) if self.schedule == "per_keyframe"
-                          else int(self.bb.mapping.keyframe_iters))
+                self._map(self._iters(self.bb.mapping.iters) if self.schedule == "per_keyframe"
+                          else self._iters(self.bb.mapping.keyframe_iters))
             if self.schedule == "interleaved":
-                self._map(int(self.bb.mapping.interleaved_iters))
+                self._map(self._iters(self.bb.mapping.interleaved_iters))
             row.update({k: v for k, v in stats.items() if v is not None})
             row["keyframe"] = int(is_kf)
         self.est_w2c[frame.index] = view.w2c.detach().cpu().double().numpy()

@@ -11,9 +11,19 @@ register_configs()
 
 @hydra.main(version_base="1.3", config_path="../conf", config_name="config")
 def main(cfg: DictConfig) -> None:
-    from rawslam_exp.app import run_job  # imported late so --help and tab completion stay fast
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
 
-    run_job(cfg)
+    from rawslam_exp.app import run_job  # imported late so --help and tab completion stay fast
+    from rawslam_exp.console import console
+
+    try:
+        run_job(cfg)
+    except (ValueError, FileNotFoundError, NotImplementedError) as exc:
+        # Bad input or a bad value: one line naming the file or key. A sweep goes on with its other jobs.
+        console.print(f"[red]error:[/red] {exc}")
+        if HydraConfig.get().mode != RunMode.MULTIRUN:
+            raise SystemExit(2) from None
 
 
 if __name__ == "__main__":

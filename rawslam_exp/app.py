@@ -1,11 +1,40 @@
-"""The Hydra task: validate the composed configuration, show it, and run it."""
+"""The Hydra task: one configuration, its seeds each in a child process, recorded in MLflow.
+
+A seed that crashes, is killed or fails by the rule becomes a ``failed`` record; the job and the sweep go on
+(the task never raises for a run's failure: Hydra would abort the sweep and skip its callbacks). Each seed's
+run directory is complete before anything is sent to MLflow; with the tracking server unreachable the run
+still completes and ``python -m rawslam_exp.sync`` logs it later.
+"""
 from __future__ import annotations
 
+import multiprocessing as mp
+import signal
+import time
+from enum import Enum
+from pathlib import Path
+from typing import Any
+
+import yaml
 from omegaconf import DictConfig, OmegaConf
+from rich.table import Table
 from rich.tree import Tree
 
-from rawslam_exp.config import alpha_threshold_for_bits
+from rawslam_exp.config import CONF_DIR, alpha_threshold_for_bits
 from rawslam_exp.console import console
+
+#: switch → config key, in the order of the method table (reports recognise rows by these params)
+SWITCHES = {"backbone": "backbone.name", "loss": "loss.name", "param": "param.name",
+            "weighting": "weighting.name", "bitdepth": "bitdepth.bits", "ssim_term": "ssim_term"}
+#: the URI a ``fault=server_down`` seed logs to: a port nothing listens on
+DEAD_TRACKING_URI = "http://127.0.0.1:9"
+
+
+def _s(value) -> str:
+    if isinstance(value, Enum):
+        return value.value
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return str(value)
 
 
 def config_tree(cfg: DictConfig) -> Tree:
@@ -17,7 +46,7 @@ def config_tree(cfg: DictConfig) -> Tree:
             if OmegaConf.is_dict(value):
                 add(value, branch.add(f"[cyan]{key}[/cyan]"))
             else:
-                branch.add(f"[cyan]{key}[/cyan]: {value.value if hasattr(value, 'value') else value}")
+                branch.add(f"[cyan]{key}[/cyan]: {_s(value)}")
 
     add(cfg, tree)
     return tree
@@ -36,17 +65,195 @@ def validate_config(cfg: DictConfig) -> None:
         raise ValueError("seeds: expected at least one seed, got an empty list")
     if cfg.scene.stride < 1:
         raise ValueError(f"scene.stride: expected >= 1, got {cfg.scene.stride}")
+    from backbones import REGISTRY
+
+    if str(cfg.backbone.name) not in REGISTRY:
+        raise ValueError(f"backbone.name: unknown backbone {cfg.backbone.name!r}; expected one of {sorted(REGISTRY)}")
 
 
-def run_job(cfg: DictConfig) -> None:
+def _select(cfg: DictConfig, dotted: str):
+    return OmegaConf.select(cfg, dotted)
+
+
+def preset_switches(name: str) -> dict[str, str] | None:
+    """The switches a method preset sets, read from ``conf/method/<name>.yaml`` (None: no such preset)."""
+    path = CONF_DIR / "method" / f"{name}.yaml"
+    if not path.is_file():
+        return None
+    data = yaml.safe_load(path.read_text()) or {}
+    out = {}
+    for entry in data.get("defaults", []):
+        if isinstance(entry, dict):
+            for key, value in entry.items():
+                group = key.replace("override", "").strip().lstrip("/")
+                if group in SWITCHES:
+                    out[group] = str(value)
+    if "ssim_term" in data:
+        out["ssim_term"] = _s(bool(data["ssim_term"]))
+    return out
+
+
+def recorded_method(cfg: DictConfig) -> str:
+    """The preset name if the run's switches are exactly the preset's, else ``custom`` (a preset overridden
+    on the command line is no longer that row of the table)."""
+    switches = preset_switches(str(cfg.method))
+    if switches is None:
+        return "custom"
+    for key, value in switches.items():
+        if _s(_select(cfg, SWITCHES[key])) != value:
+            return "custom"
+    return str(cfg.method)
+
+
+def _flatten(prefix: str, node: Any, out: dict[str, str]) -> None:
+    if isinstance(node, dict):
+        for k, v in node.items():
+            _flatten(f"{prefix}.{k}", v, out)
+    elif isinstance(node, list):
+        out[prefix] = ",".join(_s(v) for v in node)
+    else:
+        out[prefix] = _s(node)
+
+
+def contract_params(cfg: DictConfig, *, config_hash: str, scene) -> dict[str, str]:
+    """The MLflow record's params (DESIGN.md), all strings, plus the backbone's hyperparameters flattened."""
+    params = {
+        "backbone": _s(cfg.backbone.name), "dataset": _s(scene.dataset), "scene": _s(scene.name),
+        "bitdepth": _s(cfg.bitdepth.bits), "loss": _s(cfg.loss.name), "param": _s(cfg.param.name),
+        "weighting": _s(cfg.weighting.name), "ssim_term": _s(bool(cfg.ssim_term)), "method": recorded_method(cfg),
+        "config_hash": config_hash, "alpha_threshold": repr(float(cfg.bitdepth.alpha_threshold)),
+        "rgb_boundary_threshold": _s(cfg.weighting.rgb_boundary_threshold),
+        "edge_threshold": _s(cfg.weighting.edge_threshold), "engine.width": _s(scene.width),
+        "engine.height": _s(scene.height), "engine.rasterizer": _s(cfg.engine.rasterizer),
+        "engine.device": _s(cfg.engine.device), "eval.color_refinement_iters": _s(cfg.eval.color_refinement_iters),
+        "n_frames_stream": _s(len(scene.frames)),
+    }
+    bb = OmegaConf.to_container(cfg.backbone, resolve=True, enum_to_str=True)
+    bb.pop("name", None)
+    _flatten("backbone", bb, params)
+    return params
+
+
+def _hydra_context() -> tuple[Path | None, dict[str, str]]:
+    try:
+        from hydra.core.hydra_config import HydraConfig
+
+        hc = HydraConfig.get()
+        return Path(hc.runtime.output_dir), {k: _s(v) for k, v in hc.runtime.choices.items() if v is not None}
+    except Exception:  # composed outside a Hydra app (tests, notebooks)
+        return None, {}
+
+
+def _seed_main(cfg_yaml: str, seed: int, seed_dir: str, progress: bool) -> None:
+    """Child-process entry: one seed, isolated so a crash or a kill cannot take the job down."""
+    from rawslam_exp.runner import run_seed
+
+    run_seed(OmegaConf.create(cfg_yaml), seed, seed_dir, progress=progress)
+
+
+def _exit_reason(exitcode: int | None) -> str:
+    if exitcode is None:
+        return "seed process did not finish"
+    if exitcode < 0:
+        try:
+            name = signal.Signals(-exitcode).name
+        except ValueError:
+            name = "?"
+        return f"killed by signal {-exitcode} ({name})"
+    return f"seed process exited with code {exitcode}"
+
+
+def run_job(cfg: DictConfig, *, job_dir: str | Path | None = None, progress: bool = True) -> list[dict]:
+    """Run every seed of one configuration; returns one summary dict per seed."""
+    from rawslam_exp.records import mlflow_store as store
+    from rawslam_exp.records.hashing import code_version, config_hash
+    from rawslam_exp.records.rundir import read_status, seed_dir, write_json, write_status
+    from rawslam_exp.runner import open_configured_scene
+
     validate_config(cfg)
     console.print(config_tree(cfg))
-    from rawslam_exp.data.scene import open_scene
+    hydra_dir, choices = _hydra_context()
+    job_dir = Path(job_dir) if job_dir is not None else (hydra_dir or Path("outputs") / time.strftime("%Y%m%d-%H%M%S"))
+    job_dir.mkdir(parents=True, exist_ok=True)
 
-    scene = open_scene(cfg.scene, bitdepth=cfg.bitdepth.bits, width=cfg.engine.width,
-                       height=cfg.engine.height, cache_dir=cfg.engine.cache_dir)
-    n = 0
-    for _frame in scene.frames:
-        n += 1
-    console.print(f"loaded and validated {n} frames of {scene.dataset}/{scene.name} "
-                  f"at {scene.width}x{scene.height}, {scene.bitdepth}-bit")
+    scene = open_configured_scene(cfg)  # validates the frames and generates a synthetic scene once, here
+    console.print(f"scene {scene.dataset}/{scene.name}: {len(scene.frames)} frames at {scene.width}x{scene.height}, "
+                  f"{scene.bitdepth}-bit")
+    code = code_version()
+    chash = config_hash(cfg, scene_digest=scene.digest, code_version=code)
+    params = contract_params(cfg, config_hash=chash, scene=scene)
+    tags = {"rawslam.role": "seed", "rawslam.config_hash": chash, "rawslam.sweep": str(cfg.sweep_name),
+            "rawslam.code_version": code, "rawslam.scene_digest": scene.digest,
+            **{f"rawslam.choice.{k}": v for k, v in choices.items() if not k.startswith("hydra/")}}
+    uri, experiment = str(cfg.mlflow.uri), str(cfg.mlflow.experiment)
+    retry = {"retries": int(cfg.mlflow.retries), "retry_wait_s": float(cfg.mlflow.retry_wait_s)}
+
+    parent_id = None
+    try:
+        store.get_or_create_experiment(uri, experiment)
+        parent_tags = {**tags, "rawslam.role": "config"}
+        parent_id = store.get_or_create_parent(uri, experiment, chash, params, parent_tags)
+    except store.TrackingUnavailable as exc:
+        console.print(f"[yellow]tracking server unavailable ({exc}); seeds still run and can be synced later")
+
+    ctx = mp.get_context("spawn")  # a fresh interpreter per seed: no forked OpenMP/numba state
+    cfg_yaml = OmegaConf.to_yaml(cfg, resolve=True)
+    summary = []
+    for seed in [int(s) for s in cfg.seeds]:
+        sd = seed_dir(job_dir, seed)
+        if bool(cfg.resume) and parent_id is not None:
+            try:
+                done = store.find_finished_seed(uri, experiment, chash, seed)
+            except store.TrackingUnavailable:
+                done = None
+            if done:
+                console.print(f"seed {seed}: skipped, already recorded as run {done} (resume=false reruns it)")
+                summary.append({"seed": seed, "status": "skipped", "run_id": done})
+                continue
+        sd.mkdir(parents=True, exist_ok=True)
+        write_json(sd, "params.json", {**params, "seed": str(seed)})
+        write_status(sd, status="running", seed=seed, config_hash=chash, experiment=experiment, mlflow_uri=uri,
+                     parent_key=chash, started=time.strftime("%Y-%m-%dT%H:%M:%S"))
+        proc = ctx.Process(target=_seed_main, args=(cfg_yaml, seed, str(sd), progress), name=f"seed-{seed}")
+        proc.start()
+        proc.join()
+        status = read_status(sd)
+        killed = proc.exitcode != 0 or status.get("status") == "running"
+        if killed:  # the child never wrote its verdict: record why, so nothing is lost
+            write_status(sd, status="failed", reason=_exit_reason(proc.exitcode),
+                         finished=time.strftime("%Y-%m-%dT%H:%M:%S"))
+            status = read_status(sd)
+        seed_tags = {**tags, "rawslam.status": status["status"]}
+        if status.get("reason"):
+            seed_tags["rawslam.failure_reason"] = str(status["reason"])[:4000]
+        from rawslam_exp.records.rundir import read_json
+
+        absent = read_json(sd, "absent_metrics.json", {})
+        if "lpips" in absent:
+            seed_tags["rawslam.lpips_unavailable"] = str(absent["lpips"])[:4000]
+        write_json(sd, "tags.json", seed_tags)
+        run_id = None
+        log_uri = DEAD_TRACKING_URI if _s(cfg.fault) == "server_down" else uri
+        try:
+            run_id = store.log_seed_dir(sd, uri=log_uri, experiment=experiment, parent_run_id=parent_id,
+                                        mlflow_status="KILLED" if killed else "FINISHED", **retry)
+        except store.TrackingUnavailable as exc:
+            console.print(f"[yellow]seed {seed}: recorded in {sd} but not logged ({exc})")
+        summary.append({"seed": seed, "status": status["status"], "reason": status.get("reason"), "run_id": run_id,
+                        "dir": str(sd)})
+    if parent_id is not None:
+        try:
+            store.update_parent(uri, parent_id)
+        except store.TrackingUnavailable as exc:
+            console.print(f"[yellow]parent run not updated ({exc})")
+    _print_summary(summary, job_dir)
+    return summary
+
+
+def _print_summary(summary: list[dict], job_dir: Path) -> None:
+    table = Table(title=f"seeds ({job_dir})")
+    for col in ("seed", "status", "reason", "run id"):
+        table.add_column(col)
+    for row in summary:
+        table.add_row(str(row["seed"]), row["status"], str(row.get("reason") or ""), str(row.get("run_id") or ""))
+    console.print(table)

@@ -124,6 +124,9 @@ class EngineConfig:
     dtype: DType = DType.float32
     threads: Optional[int] = None  # torch/numba threads; None: leave the library defaults
     cache_dir: Optional[str] = None  # decoded-frame cache; None: $RAWSLAM_CACHE or <repo>/.rawslam_cache
+    # Multiplies every iteration count of every backbone (at least 1 is kept): debug=smoke shrinks a run
+    # without knowing which backbone it drives.
+    iteration_scale: float = 1.0
 
 
 @dataclass

@@ -6,7 +6,6 @@ is sent to MLflow. The job level (``rawslam_exp.app``) runs each seed in its own
 """
 from __future__ import annotations
 
-import csv
 import os
 import platform
 import signal
@@ -27,6 +26,7 @@ from backbones import BackboneStopped, SceneInfo, make_backbone
 from rawslam_exp.console import console
 from rawslam_exp.data.poses import write_tum_trajectory
 from rawslam_exp.eval.evaluate import EvalOutcome, evaluate_result, render_indices_for
+from rawslam_exp.records.rundir import write_frames, write_json, write_status
 
 #: frame at which on-demand faults fire (fault=backbone_exception | nan_map | kill), clamped to the stream
 FAULT_FRAME = 3
@@ -120,17 +120,6 @@ def run_frames(cfg: DictConfig, scene, backbone, *, progress: bool = True, label
     return None
 
 
-def _write_frames_csv(path: Path, rows: list[dict[str, Any]]) -> None:
-    keys: list[str] = []
-    for r in rows:
-        keys += [k for k in r if k not in keys]
-    with open(path, "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=keys)
-        w.writeheader()
-        for r in rows:
-            w.writerow({k: r.get(k, "") for k in keys})
-
-
 def save_render_png(path: Path, color: np.ndarray, bitdepth: int) -> None:
     """A linear render as PNG at the run's bit depth (16-bit runs keep 16 bits; the paper's render saving)."""
     img = np.clip(np.asarray(color, dtype=np.float64).transpose(1, 2, 0), 0.0, 1.0)
@@ -146,7 +135,7 @@ def write_outputs(seed_dir: Path, scene, result, outcome: EvalOutcome, *, max_re
         write_tum_trajectory(seed_dir / "traj_est.txt", ts, result.est_c2w)
         write_tum_trajectory(seed_dir / "traj_gt.txt", ts, np.asarray(scene.gt_c2w)[idx])
     (seed_dir / "keyframes.txt").write_text("".join(f"{k}\n" for k in result.keyframes))
-    _write_frames_csv(seed_dir / "frames.csv", result.frame_log)
+    write_frames(seed_dir, result.frame_log)
     if result.renders:
         (seed_dir / "renders").mkdir(exist_ok=True)
         ids = sorted(result.renders)
@@ -179,8 +168,6 @@ def environment_text(threads: int) -> str:
 
 def run_seed(cfg: DictConfig, seed: int, seed_dir: str | Path, *, progress: bool = True) -> SeedOutcome:
     """Run one seed into ``seed_dir``; never raises for a failed run."""
-    from rawslam_exp.records.rundir import write_json, write_status
-
     seed_dir = Path(seed_dir)
     seed_dir.mkdir(parents=True, exist_ok=True)
     (seed_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))

@@ -7,5 +7,6 @@ scene:
   synth_height: 90
 engine:
   width: 80
+  iteration_scale: 0.1
 mlflow:
   experiment: rawslam-debug

@@ -1,0 +1,105 @@
+"""Backbone interface, registry, the static reference and the MonoGS-style backbone's behaviour."""
+import numpy as np
+import pytest
+import torch
+
+from backbones import REGISTRY, SceneInfo, make_backbone
+from backbones.monogs import MonoGSBackbone, photometric_config
+from rawslam_exp.config import compose
+from rawslam_exp.runner import open_configured_scene, scene_info
+
+TUM_SMOKE = ["scene=tum/fr1_rpy_test", "bitdepth=8", "debug=smoke", "scene.max_frames=6"]
+
+
+@pytest.fixture(scope="module")
+def tum_scene():
+    cfg = compose(TUM_SMOKE)
+    return open_configured_scene(cfg)
+
+
+def run_backbone(overrides, scene, seed=0, n=None):
+    cfg = compose(TUM_SMOKE + overrides)
+    bb = make_backbone(str(cfg.backbone.name), cfg, scene_info(scene), seed)
+    rows = [bb.process(f) for i, f in enumerate(scene.frames) if n is None or i < n]
+    return bb, rows
+
+
+def test_registry_names_and_unknown_backbone():
+    assert {"monogs", "static"} <= set(REGISTRY)
+    info = SceneInfo(width=8, height=6, K=torch.eye(3), bitdepth=8, n_frames=1, dataset="tum", name="x")
+    with pytest.raises(ValueError, match="backbone.name.*nope"):
+        make_backbone("nope", compose(), info, 0)
+
+
+def test_static_backbone_repeats_the_first_pose(tum_scene):
+    bb, _ = run_backbone(["backbone=static"], tum_scene)
+    res = bb.result()
+    assert res.n_frames == len(tum_scene.frames)
+    np.testing.assert_allclose(res.est_c2w, np.repeat(tum_scene.gt_c2w[:1], res.n_frames, axis=0))
+    assert res.renders == {} and not bb.renders_map
+
+
+def test_photometric_config_follows_the_switches():
+    p = photometric_config(compose(["method=ours_ldr"]))
+    assert (p.loss, p.weighting, p.ssim_term, p.bitdepth) == ("reinhard", "scharr", True, 8)
+    p = photometric_config(compose(["method=vanilla_hdr"]))
+    assert (p.loss, p.weighting, p.ssim_term, p.bitdepth) == ("l1", "none", False, 16)
+
+
+def test_monogs_tracks_and_renders(tum_scene):
+    bb, rows = run_backbone(["method=ours_ldr"], tum_scene)
+    assert isinstance(bb, MonoGSBackbone)
+    res = bb.result([2, 4])
+    assert res.n_frames == len(tum_scene.frames) and res.keyframes[0] == 0
+    # frame 0 is anchored at its GT pose, as MonoGS does
+    np.testing.assert_allclose(res.est_c2w[0], tum_scene.gt_c2w[0], atol=1e-5)
+    assert np.isfinite(res.est_c2w).all()
+    assert set(res.renders) == {2, 4}
+    color = res.renders[2]["color"]
+    assert color.shape == (3, tum_scene.height, tum_scene.width) and color.dtype == np.float32
+    assert color.max() > 0.05  # the map shows something at a tracked pose
+    tracked = [r for r in rows[1:]]
+    assert all(r["iters"] >= 1 for r in tracked)
+    for key in ("loss", "l_photo", "l_depth", "masked_fraction", "mean_weight", "exposure_a", "exposure_b",
+                "n_gaussians", "ms"):
+        assert key in tracked[0], key
+    assert 0.0 < tracked[0]["masked_fraction"] <= 1.0
+    assert 0.1 <= tracked[0]["mean_weight"] <= 1.1  # scharr weight lies in [0.1, 1.1]
+    assert res.n_gaussians > 100 and res.tracking_s > 0 and res.mapping_s > 0
+
+
+def test_monogs_weighting_none_keeps_binary_mask(tum_scene):
+    _, rows = run_backbone(["method=baseline_ldr"], tum_scene, n=3)
+    assert rows[1]["mean_weight"] == pytest.approx(1.0)
+    assert rows[1]["masked_fraction"] < 0.9  # MonoGS's edge mask drops flat pixels
+
+
+def test_monogs_is_deterministic(tum_scene):
+    a, _ = run_backbone(["method=ours_ldr"], tum_scene, seed=3, n=4)
+    b, _ = run_backbone(["method=ours_ldr"], tum_scene, seed=3, n=4)
+    np.testing.assert_array_equal(a.result().est_c2w, b.result().est_c2w)
+    assert len(a.map) == len(b.map)
+
+
+def test_monogs_gt_pose_mapping_returns_gt(tum_scene):
+    bb, rows = run_backbone(["method=ours_ldr", "backbone.tracking.use_gt_poses=true"], tum_scene, n=4)
+    res = bb.result()
+    np.testing.assert_allclose(res.est_c2w, tum_scene.gt_c2w[:4], atol=1e-5)
+    assert all(r["iters"] == 0 for r in rows)
+
+
+def test_monogs_stops_on_non_finite_map(tum_scene):
+    from backbones import BackboneStopped
+
+    cfg = compose(TUM_SMOKE + ["method=ours_ldr"])
+    bb = make_backbone("monogs", cfg, scene_info(tum_scene), 0)
+    bb.process(tum_scene.frames[0])
+    bb.poison_map()
+    with pytest.raises(BackboneStopped, match="non-finite"):
+        bb.process(tum_scene.frames[1])
+
+
+def test_monogs_rejects_unknown_schedule(tum_scene):
+    cfg = compose(TUM_SMOKE + ["backbone.mapping.schedule=sometimes"])
+    with pytest.raises(ValueError, match="backbone.mapping.schedule"):
+        make_backbone("monogs", cfg, scene_info(tum_scene), 0)
