@@ -23,6 +23,11 @@ from rawslam_exp.data.frame import Frame
 REGISTRY: dict[str, str] = {
     "monogs": "backbones.monogs:MonoGSBackbone",
     "static": "backbones.static:StaticBackbone",
+    # named by the paper's tables, not built yet: their runs fail with "not implemented"
+    "splatam": "backbones.placeholder:NotImplementedBackbone",
+    "gaussian_slam": "backbones.placeholder:NotImplementedBackbone",
+    "orbslam2": "backbones.placeholder:NotImplementedBackbone",
+    "droid_w": "backbones.placeholder:NotImplementedBackbone",
 }
 
 

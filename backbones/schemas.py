@@ -66,5 +66,10 @@ class StaticConfig:
     name: str = "static"
 
 
+@dataclass
+class PlaceholderConfig:
+    name: str = "placeholder"
+
+
 #: schema name in the ``backbone`` group → dataclass
-SCHEMAS = {"monogs_schema": MonoGSConfig, "static_schema": StaticConfig}
+SCHEMAS = {"monogs_schema": MonoGSConfig, "static_schema": StaticConfig, "placeholder_schema": PlaceholderConfig}

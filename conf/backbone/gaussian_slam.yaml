@@ -1,0 +1,5 @@
+# Not implemented yet: runs with this backbone fail with "not implemented" (recorded like any failure).
+defaults:
+  - placeholder_schema
+
+name: gaussian_slam
