@@ -442,3 +442,29 @@ def test_callback_creates_the_experiment_and_never_fails_the_sweep(store, monkey
     cb.on_multirun_end(cfg)  # caught and printed
     err = capsys.readouterr().err
     assert "could not create experiment" in err and "report broke" in err
+
+
+def test_killed_seed_is_recorded_failed_and_rerun_on_resume(tmp_path, store):
+    from rawslam_exp.records.mlflow_store import (find_finished_seed, get_or_create_parent, log_seed_dir,
+                                                  update_parent)
+
+    parent = get_or_create_parent(store, "rawslam-test", "a1b2c3d4e5f6", {"loss": "reinhard"}, {}, retries=0)
+    ok = make_seed_dir(tmp_path / "job", 0, uri=store)
+    killed = make_seed_dir(tmp_path / "job", 1, uri=store, status="failed",
+                           reason="killed by signal 9 (SIGKILL)", metrics={})
+    log_seed_dir(ok, parent_run_id=parent, retries=0)
+    killed_id = log_seed_dir(killed, parent_run_id=parent, retries=0)
+    c = client(store)
+    assert c.get_run(killed_id).info.status == "KILLED"
+    assert log_seed_dir(killed, parent_run_id=parent, retries=0) == killed_id  # complete: not re-logged
+    assert find_finished_seed(store, "rawslam-test", "a1b2c3d4e5f6", 1, retries=0) is None  # resume reruns it
+    summary = update_parent(store, parent, retries=0)
+    assert (summary["n_seeds"], summary["n_failed"], summary["status"]) == (2, 1, "ok")
+    rerun = make_seed_dir(tmp_path / "job_resumed", 1, uri=store)
+    rundir.write_status(rerun, started="2026-12-13T10:00:00+00:00")
+    rerun_id = log_seed_dir(rerun, parent_run_id=parent, retries=0)
+    summary = update_parent(store, parent, retries=0)
+    assert (summary["n_seeds"], summary["n_failed"], summary["seeds"]["1"]) == (2, 0, rerun_id)
+    assert find_finished_seed(store, "rawslam-test", "a1b2c3d4e5f6", 1, retries=0) == rerun_id
+    with pytest.raises(ValueError, match="mlflow_status"):
+        log_seed_dir(ok, mlflow_status="DONE", retries=0)

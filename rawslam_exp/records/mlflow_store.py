@@ -19,6 +19,7 @@ import contextlib
 import math
 import os
 import random
+import re
 import shutil
 import threading
 import time
@@ -356,14 +357,36 @@ def _existing_record(tr: Tracker, run_id: str):
         raise
 
 
+#: Reasons (the orchestrator's wording) of a seed process that died without writing its verdict: such a
+#: record is logged with MLflow status KILLED, so resume reruns it (issue 5: "killed … are rerun").
+KILLED_REASON = re.compile(r"^(killed by signal|seed process (exited|did not finish))")
+_MLFLOW_STATUSES = ("FINISHED", "KILLED", "FAILED")
+
+
+def infer_mlflow_status(status: Mapping[str, Any]) -> str:
+    """FINISHED for a complete verdict (ok, or failed by the rule); KILLED for a seed process that died."""
+    if status.get("status") == "failed" and KILLED_REASON.match(str(status.get("reason") or "")):
+        return "KILLED"
+    return "FINISHED"
+
+
+def _complete(run) -> bool:
+    """A record whose logging ran to the end (terminal status) and that no later record replaced."""
+    return run.info.status != "RUNNING" and TAG_SUPERSEDED_BY not in run.data.tags
+
+
 def log_seed_dir(seed_dir: str | Path, *, uri: str | None = None, experiment: str | None = None,
-                 parent_run_id: str | None = None, retries: int = 3, retry_wait_s: float = 1.0) -> str:
+                 parent_run_id: str | None = None, mlflow_status: str | None = None, retries: int = 3,
+                 retry_wait_s: float = 1.0) -> str:
     """Log one seed dir as a seed run (idempotent) and return its run id.
 
-    Already logged (status.json's ``mlflow_run_id`` is FINISHED in this store): nothing is sent. A run left
-    RUNNING by an interrupted earlier attempt is marked KILLED and tagged ``rawslam.superseded_by``; a new
-    run is logged. ``uri`` / ``experiment`` default to status.json's. Raises ``TrackingUnavailable`` when
-    the store stays unreachable, ``SeedDirIncomplete`` for a dir still ``running``.
+    Already logged (status.json's ``mlflow_run_id`` is in this store, terminal and not superseded): nothing
+    is sent. A run left RUNNING by an interrupted earlier attempt is marked KILLED and tagged
+    ``rawslam.superseded_by``; a new run is logged. ``uri`` / ``experiment`` default to status.json's.
+    ``mlflow_status`` (the status the finished record gets): FINISHED for ok and failed-by-the-rule seeds,
+    KILLED for a seed process that died (resume reruns it); default ``infer_mlflow_status``.
+    Raises ``TrackingUnavailable`` when the store stays unreachable, ``SeedDirIncomplete`` for a dir still
+    ``running``, ``RecordError`` for anything else MLflow refuses.
     """
     seed_dir = Path(seed_dir)
     status = rundir.read_status(seed_dir)
@@ -375,9 +398,12 @@ def log_seed_dir(seed_dir: str | Path, *, uri: str | None = None, experiment: st
     if not uri or not experiment:
         raise RecordError(f"{seed_dir / rundir.STATUS_FILE}: no mlflow_uri/experiment recorded; "
                           f"pass --uri and --experiment")
+    mlflow_status = mlflow_status or infer_mlflow_status(status)
+    if mlflow_status not in _MLFLOW_STATUSES:
+        raise ValueError(f"log_seed_dir: mlflow_status: expected one of {_MLFLOW_STATUSES}, got {mlflow_status!r}")
     tr = Tracker(uri, retries=retries, retry_wait_s=retry_wait_s, run_dir=seed_dir)
     try:
-        return _log_seed_dir(tr, seed_dir, status, experiment, parent_run_id)
+        return _log_seed_dir(tr, seed_dir, status, experiment, parent_run_id, mlflow_status)
     except RecordError:
         raise
     except Exception as exc:  # noqa: BLE001 - a non-transient MLflow error; the dir stays for a later sync
@@ -386,12 +412,12 @@ def log_seed_dir(seed_dir: str | Path, *, uri: str | None = None, experiment: st
 
 
 def _log_seed_dir(tr: Tracker, seed_dir: Path, status: dict, experiment: str,
-                  parent_run_id: str | None) -> str:
+                  parent_run_id: str | None, mlflow_status: str) -> str:
     from mlflow.entities import Metric, Param, RunTag
 
     old_id = status.get("mlflow_run_id")
     old = _existing_record(tr, old_id) if old_id else None
-    if old is not None and old.info.status == "FINISHED":
+    if old is not None and _complete(old):
         if parent_run_id and not old.data.tags.get(TAG_PARENT):  # logged before its parent existed
             tr.call("set_tag", old_id, TAG_PARENT, parent_run_id)
         return old_id
@@ -425,7 +451,7 @@ def _log_seed_dir(tr: Tracker, seed_dir: Path, status: dict, experiment: str,
                   tags={TAG_ROLE: ROLE_SEED, TAG_HASH: tags.get(TAG_HASH, "")},
                   run_name=f"seed_{seed}" if seed is not None else seed_dir.name)
     run_id = run.info.run_id
-    if old is not None:  # an interrupted earlier attempt: keep it, but out of the way
+    if old is not None:  # an interrupted or replaced earlier attempt: keep it, but out of the way
         tr.call("set_tag", old_id, TAG_SUPERSEDED_BY, run_id)
         if old.info.status == "RUNNING":
             tr.call("set_terminated", old_id, "KILLED")
@@ -443,7 +469,7 @@ def _log_seed_dir(tr: Tracker, seed_dir: Path, status: dict, experiment: str,
     for chunk in _chunks(_step_metrics(seed_dir, now), _MAX_METRICS_PER_BATCH):
         tr.call("log_batch", run_id, metrics=chunk)
     tr.call("log_artifacts", run_id, str(seed_dir))
-    tr.call("set_terminated", run_id, "FINISHED", end_time=_ms(status.get("finished")))
+    tr.call("set_terminated", run_id, mlflow_status, end_time=_ms(status.get("finished")))
     return run_id
 
 
@@ -519,10 +545,11 @@ def _is_summary_metric(key: str) -> bool:
 
 
 def update_parent(uri: str, parent_run_id: str, *, retries: int = 3, retry_wait_s: float = 1.0) -> dict:
-    """Recompute a parent from its FINISHED seed children and return the summary.
+    """Recompute a parent from its complete seed children and return the summary.
 
-    One record per seed (the latest; older duplicates, e.g. from ``resume=false`` reruns, are tagged
-    ``rawslam.superseded_by``). Means over the surviving (``rawslam.status = ok``) seeds of every numeric
+    Complete: terminal (FINISHED, or KILLED for a seed process that died) and not superseded. One record
+    per seed, the latest (older duplicates, e.g. from ``resume=false`` reruns or the rerun of a killed
+    seed, are tagged ``rawslam.superseded_by``); a KILLED seed counts as failed. Means over the surviving (``rawslam.status = ok``) seeds of every numeric
     summary metric, ``n_seeds``, ``n_failed``, ``n_ok``; parent ``rawslam.status`` is ``failed`` only when
     every seed failed. The parent is set FINISHED. (MLflow cannot delete a metric: a mean that no longer
     has a surviving seed keeps its earlier value; ``n_ok`` tells.)
@@ -533,7 +560,8 @@ def update_parent(uri: str, parent_run_id: str, *, retries: int = 3, retry_wait_
     parent = tr.call("get_run", parent_run_id)
     children = _search_all(tr, [parent.info.experiment_id],
                            f"tags.`{TAG_PARENT}` = {_q(parent_run_id)} and tags.`{TAG_ROLE}` = {_q(ROLE_SEED)} "
-                           f"and attributes.status = 'FINISHED'", order_by=["attributes.start_time DESC"])
+                           f"and attributes.status != 'RUNNING'", order_by=["attributes.start_time DESC"])
+    children = [r for r in children if _complete(r)]  # interrupted attempts and replaced records drop out
     latest: dict[str, Any] = {}
     for run in children:  # newest first
         seed = run.data.params.get("seed", run.info.run_id)
