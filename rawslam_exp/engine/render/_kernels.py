@@ -209,11 +209,35 @@ def _span_rows(my, a, b, c, r2, y0, y1):
     return ya, yb
 
 
+@njit(inline="always", fastmath=FM)
+def _span_chunks(mx, dy, a, b, c, r2, x0, x1, zero):
+    """8-pixel chunks [la, lb] of a tile row that hold the ellipse's span (la > lb: none).
+
+    The compositing loops run over whole 8-lane chunks: a fixed trip count vectorises with no
+    remainder loop, and the exact per-pixel alpha test makes the extra lanes harmless.
+    """
+    disc = b * b * dy * dy - a * (c * dy * dy - r2)
+    if disc < zero:
+        return 1, 0
+    sq = math.sqrt(disc)
+    xa = max(int(math.floor(mx + (b * dy - sq) / a)), x0)
+    xb = min(int(math.ceil(mx + (b * dy + sq) / a)), x1 - 1)
+    if xb < xa:
+        return 1, 0
+    return (xa - x0) >> 3, (xb - x0) >> 3
+
+
+# row offsets of the flat per-pixel state arrays; unsigned so that indexing never takes numba's
+# negative-index wraparound path (which blocks vectorisation)
+_U = np.uint64(TILE_PIX)
+_U2, _U3, _U4, _U5, _U6, _U7, _U8, _U9, _U10 = (np.uint64(k * TILE_PIX) for k in range(2, 11))
+
+
 @njit(parallel=True, cache=True, fastmath=FM)
 def raster_fwd(p2d, opac, colors, tile_offsets, tile_gids, width, height, cst, coords, bg,
                out_color, out_depth, out_alpha, out_T, out_nc):
-    """rasterize_to_pixels, forward: front-to-back compositing per tile, visiting only the pixels inside
-    each Gaussian's alpha ≥ threshold ellipse (the per-pixel test is still exact)."""
+    """rasterize_to_pixels, forward: front-to-back compositing per tile, visiting only the 8-pixel row
+    chunks that intersect each Gaussian's alpha ≥ threshold ellipse (the per-pixel test stays exact)."""
     tw = (width + TILE - 1) // TILE
     th = (height + TILE - 1) // TILE
     n_tiles = tw * th
@@ -226,15 +250,16 @@ def raster_fwd(p2d, opac, colors, tile_offsets, tile_gids, width, height, cst, c
         y0 = tyi * TILE
         x1 = min(x0 + TILE, width)
         y1 = min(y0 + TILE, height)
-        npix = (x1 - x0) * (y1 - y0)
-        # all per-pixel state in one array: T, C0, C1, C2, D, done, n_contrib
-        st = np.zeros((7, TILE_PIX), p2d.dtype)
+        # all per-pixel state in one flat array, rows of 256: T, C0, C1, C2, D, done, n_contrib
+        st = np.zeros(7 * TILE_PIX, p2d.dtype)
+        ndone = zero
         for i in range(TILE_PIX):
-            st[0, i] = one
-        ndone = 0
-        start = tile_offsets[t]
+            st[i] = one
+            if (i % TILE) >= x1 - x0 or (i // TILE) >= y1 - y0:
+                st[5 * TILE_PIX + i] = one        # outside the image: never composited
+                ndone += one
         kf = zero
-        for k in range(start, tile_offsets[t + 1]):
+        for k in range(tile_offsets[t], tile_offsets[t + 1]):
             kf += one
             g = tile_gids[k]
             o = opac[g]
@@ -245,50 +270,51 @@ def raster_fwd(p2d, opac, colors, tile_offsets, tile_gids, width, height, cst, c
             c0, c1, c2 = colors[g, 0], colors[g, 1], colors[g, 2]
             r2 = cst[C_TWO] * math.log(o / thr) * (one + cst[C_MARGIN_REL]) + cst[C_MARGIN_ABS]
             ya, yb = _span_rows(my, a, b, c, r2, y0, y1)
-            cnt = 0
+            cnt = zero
             for py in range(ya, yb + 1):
                 dy = my - coords[py]
-                disc = b * b * dy * dy - a * (c * dy * dy - r2)
-                if disc < zero:
-                    continue
-                sq = math.sqrt(disc)
-                xa = max(int(math.floor(mx + (b * dy - sq) / a)), x0)
-                xb = min(int(math.ceil(mx + (b * dy + sq) / a)), x1 - 1)
-                row = (py - y0) * TILE - x0
+                la, lb = _span_chunks(mx, dy, a, b, c, r2, x0, x1, zero)
                 cyy = c * dy * dy
-                for px in range(xa, xb + 1):
-                    i = row + px
-                    dx = mx - coords[px]
-                    power = nhalf * (a * dx * dx + cyy) - b * dx * dy
-                    al = min(amax, o * _exp(power, emin, one))
-                    T = st[0, i]
-                    tT = T * (one - al)
-                    ok = (power <= zero) & (al >= thr) & (st[5, i] == zero)
-                    stop = ok & (tT < tstop)
-                    add = ok & (tT >= tstop)
-                    w = al * T if add else zero
-                    st[1, i] += w * c0
-                    st[2, i] += w * c1
-                    st[3, i] += w * c2
-                    st[4, i] += w * z
-                    st[0, i] = tT if add else T
-                    st[5, i] = one if stop else st[5, i]
-                    st[6, i] = kf if add else st[6, i]
-                    cnt += 1 if stop else 0
+                for ch in range(la, lb + 1):
+                    base = np.uint64((py - y0) * TILE + ch * 8)
+                    # dx as a float induction variable: no array loads in the lane loop besides the
+                    # state, so LLVM can prove the lanes independent and vectorise them
+                    dx = mx - coords[x0 + ch * 8] + one
+                    for l in range(8):
+                        i = base + np.uint64(l)
+                        dx -= one
+                        power = nhalf * (a * dx * dx + cyy) - b * dx * dy
+                        al = min(amax, o * _exp(power, emin, one))
+                        T = st[i]
+                        dn = st[i + _U5]
+                        ncv = st[i + _U6]
+                        tT = T * (one - al)
+                        ok = (power <= zero) & (al >= thr) & (dn == zero)
+                        stop = ok & (tT < tstop)
+                        add = ok & (tT >= tstop)
+                        w = al * T if add else zero
+                        st[i + _U] += w * c0
+                        st[i + _U2] += w * c1
+                        st[i + _U3] += w * c2
+                        st[i + _U4] += w * z
+                        st[i] = tT if add else T
+                        st[i + _U5] = one if stop else dn
+                        st[i + _U6] = kf if add else ncv
+                        cnt += one if stop else zero
             ndone += cnt
-            if ndone >= npix:
+            if ndone >= TILE_PIX:
                 break
         for py in range(y0, y1):
             for px in range(x0, x1):
                 i = (py - y0) * TILE + (px - x0)
-                T = st[0, i]
-                out_color[0, py, px] = st[1, i] + T * bg[0]
-                out_color[1, py, px] = st[2, i] + T * bg[1]
-                out_color[2, py, px] = st[3, i] + T * bg[2]
-                out_depth[py, px] = st[4, i]
+                T = st[i]
+                out_color[0, py, px] = st[TILE_PIX + i] + T * bg[0]
+                out_color[1, py, px] = st[2 * TILE_PIX + i] + T * bg[1]
+                out_color[2, py, px] = st[3 * TILE_PIX + i] + T * bg[2]
+                out_depth[py, px] = st[4 * TILE_PIX + i]
                 out_alpha[py, px] = one - T
                 out_T[py, px] = T
-                out_nc[py, px] = int(st[6, i])
+                out_nc[py, px] = int(st[6 * TILE_PIX + i])
 
 
 @njit(parallel=True, cache=True, fastmath=FM)
@@ -311,31 +337,32 @@ def raster_bwd(p2d, opac, colors, tile_offsets, tile_gids, width, height, cst, c
         x1 = min(x0 + TILE, width)
         y1 = min(y0 + TILE, height)
         start = tile_offsets[t]
-        # state: T, S_C0..2 (colour behind, incl. background), S_D, gC0..2, gD, gA·T_N, n_contrib
-        st = np.zeros((11, TILE_PIX), p2d.dtype)
+        # flat state, rows of 256: T, S_C0..2 (colour behind incl. background), S_D, gC0..2, gD,
+        # gA·T_N, n_contrib (0 outside the image, so those lanes never contribute)
+        st = np.zeros(11 * TILE_PIX, p2d.dtype)
         maxnc = 0
         for py in range(y0, y1):
             for px in range(x0, x1):
                 i = (py - y0) * TILE + (px - x0)
                 T = out_T[py, px]
-                st[0, i] = T
-                st[1, i] = T * bg[0]
-                st[2, i] = T * bg[1]
-                st[3, i] = T * bg[2]
-                st[5, i] = g_color[0, py, px]
-                st[6, i] = g_color[1, py, px]
-                st[7, i] = g_color[2, py, px]
-                st[8, i] = g_depth[py, px]
-                st[9, i] = g_alpha[py, px] * T
+                st[i] = T
+                st[TILE_PIX + i] = T * bg[0]
+                st[2 * TILE_PIX + i] = T * bg[1]
+                st[3 * TILE_PIX + i] = T * bg[2]
+                st[5 * TILE_PIX + i] = g_color[0, py, px]
+                st[6 * TILE_PIX + i] = g_color[1, py, px]
+                st[7 * TILE_PIX + i] = g_color[2, py, px]
+                st[8 * TILE_PIX + i] = g_depth[py, px]
+                st[9 * TILE_PIX + i] = g_alpha[py, px] * T
                 nc = out_nc[py, px]
-                st[10, i] = nc
+                st[10 * TILE_PIX + i] = nc
                 maxnc = max(maxnc, nc)
         kf = zero
         for j in range(maxnc):
             kf += one
         for kl in range(maxnc - 1, -1, -1):
             k = start + kl
-            kf -= one                     # kf = kl as a float; pixel contributes iff kl < n_contrib
+            kf -= one                     # kf = kl as a float; a pixel takes part iff kl < n_contrib
             g = tile_gids[k]
             o = opac[g]
             if not (o >= thr):
@@ -357,46 +384,48 @@ def raster_bwd(p2d, opac, colors, tile_offsets, tile_gids, width, height, cst, c
             s_z = zero
             for py in range(ya, yb + 1):
                 dy = my - coords[py]
-                disc = b * b * dy * dy - a * (c * dy * dy - r2)
-                if disc < zero:
-                    continue
-                sq = math.sqrt(disc)
-                xa = max(int(math.floor(mx + (b * dy - sq) / a)), x0)
-                xb = min(int(math.ceil(mx + (b * dy + sq) / a)), x1 - 1)
-                row = (py - y0) * TILE - x0
+                la, lb = _span_chunks(mx, dy, a, b, c, r2, x0, x1, zero)
                 cyy = c * dy * dy
-                for px in range(xa, xb + 1):
-                    i = row + px
-                    dx = mx - coords[px]
-                    power = nhalf * (a * dx * dx + cyy) - b * dx * dy
-                    G = _exp(power, emin, one)
-                    ar = o * G
-                    al = min(amax, ar)
-                    ok = (kf < st[10, i]) & (power <= zero) & (al >= thr)
-                    iom = one / (one - al)
-                    T = st[0, i] * iom
-                    w = al * T
-                    ga = (st[5, i] * (c0 * T - st[1, i] * iom) + st[6, i] * (c1 * T - st[2, i] * iom)
-                          + st[7, i] * (c2 * T - st[3, i] * iom) + st[8, i] * (z * T - st[4, i] * iom)
-                          + st[9, i] * iom)
-                    unc = ok & (ar <= amax)
-                    gp = ga * al if unc else zero
-                    s_o += ga * G if unc else zero
-                    ws = w if ok else zero
-                    s_c0 += st[5, i] * ws
-                    s_c1 += st[6, i] * ws
-                    s_c2 += st[7, i] * ws
-                    s_z += st[8, i] * ws
-                    s_u -= gp * (a * dx + b * dy)
-                    s_v -= gp * (c * dy + b * dx)
-                    s_a += gp * (nhalf * dx * dx)
-                    s_b -= gp * (dx * dy)
-                    s_c += gp * (nhalf * dy * dy)
-                    st[1, i] += c0 * ws
-                    st[2, i] += c1 * ws
-                    st[3, i] += c2 * ws
-                    st[4, i] += z * ws
-                    st[0, i] = T if ok else st[0, i]
+                for ch in range(la, lb + 1):
+                    base = np.uint64((py - y0) * TILE + ch * 8)
+                    # dx as a float induction variable: no array loads in the lane loop besides the
+                    # state, so LLVM can prove the lanes independent and vectorise them
+                    dx = mx - coords[x0 + ch * 8] + one
+                    for l in range(8):
+                        i = base + np.uint64(l)
+                        dx -= one
+                        power = nhalf * (a * dx * dx + cyy) - b * dx * dy
+                        G = _exp(power, emin, one)
+                        ar = o * G
+                        al = min(amax, ar)
+                        ok = (kf < st[i + _U10]) & (power <= zero) & (al >= thr)
+                        iom = one / (one - al)
+                        T0 = st[i]
+                        T = T0 * iom
+                        w = al * T
+                        sc0, sc1, sc2, sd = st[i + _U], st[i + _U2], st[i + _U3], st[i + _U4]
+                        gc0, gc1, gc2, gd = st[i + _U5], st[i + _U6], st[i + _U7], st[i + _U8]
+                        ga = (gc0 * (c0 * T - sc0 * iom) + gc1 * (c1 * T - sc1 * iom)
+                              + gc2 * (c2 * T - sc2 * iom) + gd * (z * T - sd * iom)
+                              + st[i + _U9] * iom)
+                        unc = ok & (ar <= amax)
+                        gp = ga * al if unc else zero
+                        s_o += ga * G if unc else zero
+                        ws = w if ok else zero
+                        s_c0 += gc0 * ws
+                        s_c1 += gc1 * ws
+                        s_c2 += gc2 * ws
+                        s_z += gd * ws
+                        s_u -= gp * (a * dx + b * dy)
+                        s_v -= gp * (c * dy + b * dx)
+                        s_a += gp * (nhalf * dx * dx)
+                        s_b -= gp * (dx * dy)
+                        s_c += gp * (nhalf * dy * dy)
+                        st[i + _U] = sc0 + c0 * ws
+                        st[i + _U2] = sc1 + c1 * ws
+                        st[i + _U3] = sc2 + c2 * ws
+                        st[i + _U4] = sd + z * ws
+                        st[i] = T if ok else T0
             pair_grads[k, 0] = s_u
             pair_grads[k, 1] = s_v
             pair_grads[k, 2] = s_a
