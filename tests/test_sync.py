@@ -7,6 +7,7 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
 from test_records import client, free_port, make_seed_dir, store, template_db  # noqa: F401 (fixtures)
 
 from rawslam_exp import sync
@@ -75,3 +76,56 @@ def test_sync_uri_override_and_module_entry(tmp_path, store):
 def test_sync_missing_dir_is_an_error(tmp_path, capsys):
     assert sync.main([str(tmp_path / "nope")]) == 1
     assert "no such directory" in capsys.readouterr().out
+
+
+def _start_server(tmp_path: Path, port: int):
+    import urllib.request
+
+    env = {**os.environ, "MLFLOW_SERVER_ENABLE_JOB_EXECUTION": "false"}
+    mlflow_bin = Path(sys.executable).with_name("mlflow")
+    proc = subprocess.Popen([str(mlflow_bin), "server", "--backend-store-uri", f"sqlite:///{tmp_path / 'srv.db'}",
+                             "--default-artifact-root", str(tmp_path / "srv-artifacts"), "--host", "127.0.0.1",
+                             "--port", str(port), "--workers", "1"], env=env, start_new_session=True,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        try:
+            with urllib.request.urlopen(f"http://127.0.0.1:{port}/health", timeout=1):
+                return proc
+        except OSError:
+            time.sleep(0.3)
+    _stop_server(proc)
+    raise RuntimeError("mlflow server did not answer /health within 60 s")
+
+
+def _stop_server(proc) -> None:
+    import signal
+
+    os.killpg(proc.pid, signal.SIGTERM)  # the server's workers are in its session
+    proc.wait(timeout=30)
+
+
+
+@pytest.mark.slow
+def test_http_server_down_then_synced(tmp_path):
+    """Against a real `mlflow server`: a dead server fails fast, the dir syncs once it is back."""
+    from rawslam_exp.records.mlflow_store import TrackingUnavailable, log_seed_dir
+
+    port = free_port()
+    uri = f"http://127.0.0.1:{port}"
+    d = make_seed_dir(tmp_path / "job", 0, uri=uri)
+    start = time.monotonic()
+    try:
+        log_seed_dir(d, retries=2, retry_wait_s=0.5)
+        raise AssertionError("logged to a server that is not running")
+    except TrackingUnavailable:
+        assert time.monotonic() - start < 10
+    proc = _start_server(tmp_path, port)
+    try:
+        assert sync.main([str(tmp_path / "job")]) == 0
+        run = client(uri).get_run(rundir.read_status(d)["mlflow_run_id"])
+        assert run.info.status == "FINISHED" and run.data.params["loss"] == "reinhard"
+        assert {"status.json", "renders", "frames.csv"} <= {a.path for a in client(uri).list_artifacts(run.info.run_id)}
+        assert sync.main([str(tmp_path / "job")]) == 0
+    finally:
+        _stop_server(proc)

@@ -161,6 +161,16 @@ def _is_transient(exc: BaseException) -> bool:
         return False
 
 
+def _short_error(exc: BaseException | None) -> str:
+    """The gist of a client error: MLflow wraps urllib3's whole retry story into one long line."""
+    text = " ".join(str(exc).split())
+    for marker in ("Connection refused", "Name or service not known", "timed out", "Temporary failure",
+                   "database is locked", "unable to open database file"):
+        if marker in text:
+            return f"{type(exc).__name__}: {marker}"
+    return f"{type(exc).__name__}: {text[:200]}"
+
+
 def error_code(exc: BaseException) -> str | None:
     return getattr(exc, "error_code", None)
 
@@ -200,7 +210,7 @@ class Tracker:
         where = f"; the run directory {self.run_dir} is intact: {sync_hint(self.run_dir)}" if self.run_dir else ""
         raise TrackingUnavailable(
             f"MLflow tracking at {self.uri} unreachable after {self.retries + 1} tries "
-            f"{self.retry_wait_s:g} s apart ({type(last).__name__}: {str(last)[:300]}){where}",
+            f"{self.retry_wait_s:g} s apart{where} (last error: {_short_error(last)})",
             uri=self.uri, run_dir=self.run_dir) from last
 
     def locked(self):
@@ -686,6 +696,10 @@ def log_outside_run(est_path: str | Path, *, uri: str, experiment: str, scene: s
 
 # --- whole job dirs (sync, and an orchestrator that logs at the end) -----------------------------------
 
+def _skip_note(uri: str) -> str:
+    return f"MLflow tracking at {uri} unreachable (not retried again in this pass)"
+
+
 def log_job_seeds(seed_dirs: Iterable[str | Path], *, uri: str | None = None, experiment: str | None = None,
                   retries: int = 3, retry_wait_s: float = 1.0,
                   report: Callable[[Path, str, str], None] | None = None) -> dict[Path, str]:
@@ -733,7 +747,7 @@ def log_job_seeds(seed_dirs: Iterable[str | Path], *, uri: str | None = None, ex
                 parent_id = get_or_create_parent(tr, g_exp, g_hash, params, tags)
         except RecordError as exc:
             if isinstance(exc, TrackingUnavailable):
-                unreachable[g_uri] = str(exc)
+                unreachable[g_uri] = _skip_note(g_uri)
             for d, _ in members:
                 outcomes[d] = "failed"
                 note(d, "failed", f"parent run: {exc}; {sync_hint(d)}")
@@ -752,7 +766,7 @@ def log_job_seeds(seed_dirs: Iterable[str | Path], *, uri: str | None = None, ex
                 outcomes[d] = "failed"
                 note(d, "failed", str(exc))
                 if isinstance(exc, TrackingUnavailable):
-                    unreachable[g_uri] = str(exc).split("; the run directory")[0]
+                    unreachable[g_uri] = _skip_note(g_uri)
                 continue
             any_logged = True
             outcome = "already logged" if run_id == before else "logged"
