@@ -272,6 +272,9 @@ def generate_scene(preset: "str | SynthParams", out_dir, *, frames: int | None =
         stats = write_scene_files(p, tmp, seed, progress=progress)
         if extract:
             from rawslam_exp.data.raw import extract_scene
+            import multiprocessing
+            if multiprocessing.current_process().daemon:
+                workers = 1  # a daemonic worker (e.g. a multiprocessing.Pool job) may not start processes
             t0 = time.perf_counter()
             report = extract_scene(tmp, workers=workers, progress=progress)
             if not report.ok:

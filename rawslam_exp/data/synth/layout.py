@@ -77,6 +77,11 @@ class _Materials:
         return len(self.rows) - 1
 
 
+#: table-local (u, v) places of bare bulbs and candles (metres from the table centre)
+TABLE_LAMP_SPOTS = [(-0.45, 0.18), (0.5, -0.16)]
+CANDLE_SPOTS = [(-0.5, -0.2), (0.1, 0.24), (0.55, -0.12), (-0.05, -0.27), (0.62, 0.3)]
+
+
 def _rand_color(rng, lo=0.25, hi=0.8):
     """A saturated-ish albedo colour."""
     base = rng.uniform(lo, hi)
@@ -202,17 +207,17 @@ def build_scene(p: SynthParams, rng: np.random.Generator) -> Scene:
         return None
 
     # lamp on the table (first of n_lamps): reserved first so that objects stand around it
+    # Lights stand at fixed places on the table (their placement, not the seed, sets how the light is
+    # distributed, and nothing sits next to a wall: no bright inverse-square blobs on walls); objects keep
+    # clear of them (no near field either).
     lamp_spots = []
-    if p.n_lamps >= 1:
-        spot = free_spot(0.2)  # objects keep clear of the bulb: no inverse-square near field
-        if spot is not None:
-            lamp_spots.append((*table_xy(*spot), surface_z, 1.12))
-    # candles on the table (up to 3), the rest on the cabinet
+    for (u, v) in TABLE_LAMP_SPOTS[:min(p.n_lamps, len(TABLE_LAMP_SPOTS))]:
+        taken.append((u, v, 0.2))
+        lamp_spots.append((*table_xy(u, v), surface_z, 1.12))
     candle_spots = []
-    for k in range(min(p.n_candles, 3)):
-        spot = free_spot(0.16)  # objects keep clear of the flame: no inverse-square near field
-        if spot is not None:
-            candle_spots.append((*table_xy(*spot), surface_z))
+    for (u, v) in CANDLE_SPOTS[:min(p.n_candles, len(CANDLE_SPOTS))]:
+        taken.append((u, v, 0.16))
+        candle_spots.append((*table_xy(u, v), surface_z))
 
     for k in range(p.n_table_objects):
         hx, hy, hz = rng.uniform(0.04, 0.14), rng.uniform(0.04, 0.12), rng.uniform(0.04, 0.17)
@@ -249,8 +254,6 @@ def build_scene(p: SynthParams, rng: np.random.Generator) -> Scene:
                    ks=0.05, shine=40, contrast=1.1)
     cab_x = rng.uniform(0.4, 1.6)
     boxes.append(_yaw_box((cab_x, -Y / 2 + 0.26, 0.45), (0.5, 0.25, 0.45), 0.0, cab))
-    for k in range(max(0, p.n_candles - 3)):
-        candle_spots.append((cab_x - 0.35 + 0.25 * k, -Y / 2 + 0.26, 0.9))
 
     # --- crates on the floor: near the table (ρ < 0.6) or along the walls (ρ > 1.3) --------------------------
     placed = 0
@@ -281,13 +284,6 @@ def build_scene(p: SynthParams, rng: np.random.Generator) -> Scene:
 
     # --- lights ---------------------------------------------------------------------------------------------
     lamp_rgb = np.asarray(p.lamp_rgb)
-    if p.n_lamps >= 2:
-        # floor lamps in corners, along the walls (bulb ≈ 1.3 m: in view from the walk)
-        corners = [(hi[0] - 0.45, hi[1] - 0.45), (lo[0] + 0.45, lo[1] + 0.45), (lo[0] + 0.45, hi[1] - 0.45),
-                   (hi[0] - 0.45, lo[1] + 0.45)]
-        for k in range(p.n_lamps - len(lamp_spots)):
-            cx, cy = corners[k % 4]
-            lamp_spots.append((cx, cy, 0.0, 1.3))
     stand = mats.add("lamp_stand", a1=(0.1, 0.1, 0.1), ks=0.2, shine=100)
     r_bulb = 0.035
     for k, (x, y, zb, zl) in enumerate(lamp_spots):

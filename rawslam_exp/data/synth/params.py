@@ -75,7 +75,7 @@ class SynthParams:
     # --- sensor -------------------------------------------------------------------------------------------
     sensor_sensitivity: float = 100.0  # full-well fraction per (radiance unit · second)
     full_well_e: float = 5000.0
-    read_noise_e: float = 1.5
+    read_noise_e: float = 1.0  # modern BSI CMOS
     prnu: float = 0.01  # pixel-response non-uniformity (relative std, fixed per sensor)
     sensor_noise: bool = True  # Poisson shot noise + Gaussian read noise + PRNU (False: quantisation only)
     adc_bits: int = 12
@@ -193,20 +193,24 @@ def _preset(name: str, **kw) -> SynthParams:
 #: The four presets (README dataset section documents why each default is what it is).
 PRESETS: dict[str, SynthParams] = {
     # Even light: two ceiling panels, a moderate overcast window and a strong indirect term; nothing clips
-    # much and shadows are shallow — a sanity scene every configuration should track.
+    # much and shadows are shallow (textured radiance spans ~10²) — a sanity scene every configuration tracks.
     "standard": _preset("standard"),
     # A bright sky window with direct sun through it: sunlit patches on the floor, the table and objects
-    # near or past the white level, the rest of the room lit by the window only (deep shade away from it).
+    # past the white level; the rest of the room is lit by the window only, with little indirect light
+    # (ambient 0.006), so the AE (metering the clipped mean) leaves the shade deep.
     "sunlit_window": _preset(
-        "sunlit_window", ambient=0.02, ceiling_panels=0, window_radiance=25.0, sun_irradiance=400.0),
-    # A dark room lit by a few candles (small point lights, visible flames, inverse-square fall-off): the
-    # AE runs at long exposures and shadows are dominated by shot and read noise.
+        "sunlit_window", ambient=0.006, ceiling_panels=0, window_radiance=25.0, sun_irradiance=400.0),
+    # A dark room lit by four candles on the table (small point lights, visible flames, inverse-square
+    # fall-off, hard shadows) and a faint indirect term: the shade holds a few electrons per pixel, so shot
+    # and read noise dominate the shadows.
     "dark_candles": _preset(
-        "dark_candles", ambient=0.0015, ceiling_panels=0, window_radiance=0.02, n_candles=4,
-        candle_intensity=0.15),
-    # Bare bulbs with hard shadows and little fill light: hard light–shadow edges across textured objects.
+        "dark_candles", ambient=0.05, ceiling_panels=0, window_radiance=0.02, n_candles=4, candle_intensity=3.0),
+    # Two bare bulbs on the table with hard shadows and little fill light (ambient 0.03); the camera
+    # exposes for the scene a stop brighter than 18 % grey (ae_target 0.3), so lit faces clip while shadows
+    # stay deep: hard light–shadow edges across textured objects.
     "high_contrast": _preset(
-        "high_contrast", ambient=0.01, ceiling_panels=0, window_radiance=0.3, n_lamps=2, lamp_intensity=8.0),
+        "high_contrast", ambient=0.03, ceiling_panels=0, window_radiance=0.3, n_lamps=2, lamp_intensity=8.0,
+        ae_target=0.3),
 }
 
 
