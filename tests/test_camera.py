@@ -1,0 +1,76 @@
+"""SE(3) helpers: exponential map against the matrix exponential, gradients at tau = 0, conventions."""
+import pytest
+import torch
+
+from rawslam_exp.engine.camera import apply_pose_delta, c2w_to_w2c, se3_exp, skew, w2c_to_c2w
+
+
+def _twist_matrix(tau):
+    X = torch.zeros(4, 4, dtype=tau.dtype)
+    X[:3, :3] = skew(tau[3:])
+    X[:3, 3] = tau[:3]
+    return X
+
+
+@pytest.mark.parametrize("scale", [0.0, 1e-9, 1e-5, 1e-3, 0.05, 0.3, 1.0, 3.0])
+@pytest.mark.parametrize("dtype,tol", [(torch.float64, 1e-13), (torch.float32, 1e-6)])
+def test_se3_exp_matches_matrix_exp(scale, dtype, tol):
+    g = torch.Generator().manual_seed(int(scale * 1000) + 7)
+    for _ in range(5):
+        tau = torch.randn(6, generator=g, dtype=torch.float64) * scale
+        ref = torch.linalg.matrix_exp(_twist_matrix(tau))
+        got = se3_exp(tau.to(dtype))
+        assert got.dtype == dtype
+        assert (got.double() - ref).abs().max() < tol * max(1.0, ref.abs().max())
+
+
+def test_se3_exp_matches_scipy_rotation():
+    from scipy.spatial.transform import Rotation
+
+    phi = torch.tensor([0.3, -0.2, 0.5], dtype=torch.float64)
+    T = se3_exp(torch.cat([torch.zeros(3, dtype=torch.float64), phi]))
+    assert torch.allclose(T[:3, :3], torch.from_numpy(Rotation.from_rotvec(phi.numpy()).as_matrix()), atol=1e-14)
+
+
+def test_se3_exp_gradient_at_zero_is_finite_and_matches_finite_differences():
+    tau0 = torch.zeros(6, dtype=torch.float64, requires_grad=True)
+    W = torch.randn(4, 4, dtype=torch.float64, generator=torch.Generator().manual_seed(0))
+    (se3_exp(tau0) * W).sum().backward()
+    assert torch.isfinite(tau0.grad).all()
+    h = 1e-6
+    fd = torch.zeros(6, dtype=torch.float64)
+    for k in range(6):
+        e = torch.zeros(6, dtype=torch.float64)
+        e[k] = h
+        fd[k] = ((se3_exp(e) * W).sum() - (se3_exp(-e) * W).sum()) / (2 * h)
+    assert torch.allclose(tau0.grad, fd, atol=1e-8)
+    # at zero the derivative is the generator: d/dtau_k exp(tau^) = G_k
+    assert torch.autograd.gradcheck(se3_exp, (torch.zeros(6, dtype=torch.float64, requires_grad=True),))
+    assert torch.autograd.gradcheck(se3_exp, (torch.full((6,), 0.02, dtype=torch.float64, requires_grad=True),))
+
+
+def test_float32_gradient_at_zero_is_finite():
+    tau = torch.zeros(6, requires_grad=True)
+    se3_exp(tau).sum().backward()
+    assert torch.isfinite(tau.grad).all()
+
+
+def test_apply_pose_delta_left_multiplies_w2c():
+    w2c = se3_exp(torch.tensor([0.1, 0.2, -0.3, 0.2, -0.1, 0.4], dtype=torch.float64))
+    tau = torch.tensor([0.01, -0.02, 0.03, 0.002, 0.001, -0.003], dtype=torch.float64)
+    assert torch.allclose(apply_pose_delta(w2c, tau), se3_exp(tau) @ w2c)
+    assert torch.allclose(apply_pose_delta(w2c, torch.zeros(6, dtype=torch.float64)), w2c)
+
+
+def test_c2w_w2c_roundtrip():
+    T = se3_exp(torch.tensor([0.5, -1.0, 2.0, 0.3, 0.2, -0.7], dtype=torch.float64))
+    inv = c2w_to_w2c(T)
+    assert torch.allclose(inv @ T, torch.eye(4, dtype=torch.float64), atol=1e-14)
+    assert torch.allclose(w2c_to_c2w(inv), T, atol=1e-14)
+    batch = torch.stack([T, inv])
+    assert torch.allclose(c2w_to_w2c(batch) @ batch, torch.eye(4, dtype=torch.float64).expand(2, 4, 4), atol=1e-14)
+
+
+def test_se3_exp_rejects_wrong_shape():
+    with pytest.raises(ValueError, match="shape"):
+        se3_exp(torch.zeros(7))
