@@ -1,0 +1,60 @@
+"""``python -m rawslam_exp.report TABLE [--tracking-uri URI] [--experiment NAME] [--sweep NAME] [--out DIR]
+[--format tex,md,csv] [--ate ate_rmse_cm|ate_rmse_kf_cm|ate_mean_cm] [--compare-published] [--data-root DIR]``
+
+TABLE: main, tum, across_models, ablation, ate_per_scene, render_per_scene, ablation_per_scene, mlp, dataset,
+all (every table), figures (trajectory overlays, exposure-sweep grid, LDR/HDR histograms as PNG).
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+
+from rawslam_exp.report.build import DEFAULT_EXPERIMENT, DEFAULT_OUT, DEFAULT_URI, FORMATS, run_tables
+from rawslam_exp.report.load import ReportError
+from rawslam_exp.report.spec import ATE_METRICS, TABLES, SpecError
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m rawslam_exp.report",
+                                description="Regenerate the paper's tables (and figures) from MLflow seed runs.")
+    p.add_argument("table", choices=[*TABLES, "all", "figures"], metavar="TABLE",
+                   help=f"one of {', '.join(TABLES)}, all, figures")
+    p.add_argument("--tracking-uri", default=DEFAULT_URI, help=f"MLflow tracking URI (default {DEFAULT_URI})")
+    p.add_argument("--experiment", default=DEFAULT_EXPERIMENT, help=f"experiment name (default {DEFAULT_EXPERIMENT})")
+    p.add_argument("--sweep", default=None, help="only seed runs tagged rawslam.sweep = NAME (default: every one)")
+    p.add_argument("--out", default=str(DEFAULT_OUT), help=f"output folder (default {DEFAULT_OUT}/)")
+    p.add_argument("--format", default=",".join(FORMATS), help="comma-separated subset of tex,md,csv")
+    p.add_argument("--ate", default="ate_rmse_cm", choices=ATE_METRICS, help="which ATE the ATE columns show")
+    p.add_argument("--compare-published", action="store_true",
+                   help="add the paper's values, deltas and Kendall tau of the row order per metric")
+    p.add_argument("--data-root", default=None,
+                   help="scene folders for `dataset` and the histograms of `figures` (default $RAWSLAM_DATA or "
+                        "data/rawslam)")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    from rawslam_exp.console import console
+
+    args = parser().parse_args(argv)
+    formats = [f.strip() for f in args.format.split(",") if f.strip()]
+    try:
+        if args.table == "figures":
+            from rawslam_exp.report.figures import build_figures
+
+            written = {"figures": build_figures(uri=args.tracking_uri, experiment=args.experiment, sweep=args.sweep,
+                                                out=args.out, data_root=args.data_root)}
+        else:
+            written = run_tables([args.table], uri=args.tracking_uri, experiment=args.experiment, sweep=args.sweep,
+                                 out=args.out, formats=formats, ate=args.ate, compare=args.compare_published,
+                                 data_root=args.data_root)
+    except (ReportError, SpecError) as exc:
+        console.print(f"[red]report {args.table}: {exc}[/red]")
+        return 2
+    for table, paths in written.items():
+        console.print(f"{table}: " + (", ".join(str(p) for p in paths) if paths else "nothing written"))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

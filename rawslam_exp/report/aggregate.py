@@ -1,0 +1,183 @@
+"""Aggregation as the paper (DESIGN.md, Evaluation): mean over the surviving seeds per scene, then the mean over
+the surviving scenes. A scene is FAIL only when every one of its seeds failed; a scene with no runs is missing
+(neither FAIL nor counted). Beside each mean: the common-subset mean over the scenes every shown row completed.
+"""
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+
+from rawslam_exp.report.load import match_runs
+from rawslam_exp.report.spec import Block, Metric, Row, TableSpec
+
+OK, FAIL, MISSING = "ok", "FAIL", "missing"
+
+
+@dataclass
+class Entry:
+    """One row of the spec in one block: the runs it matched, per scene and over scenes."""
+
+    row: Row
+    block: Block
+    columns: list[str]
+    bitdepth: str | None
+    palette: str
+    runs: pd.DataFrame
+    per_scene: pd.DataFrame  # index: scenes; n_runs, n_failed_runs, state, <metric>, <metric>_std
+    summary: dict[str, float] = field(default_factory=dict)
+    common: dict[str, float] = field(default_factory=dict)
+    ranks: dict[tuple[str, str], int] = field(default_factory=dict)  # (metric, scene | "mean") -> 1..3
+
+    @property
+    def key(self) -> tuple[str, str | None]:
+        return self.row.key, self.bitdepth
+
+    @property
+    def n_runs(self) -> int:
+        return int(self.per_scene["n_runs"].sum())
+
+    @property
+    def n_failed_runs(self) -> int:
+        return int(self.per_scene["n_failed_runs"].sum())
+
+    @property
+    def n_failed_scenes(self) -> int:
+        return int((self.per_scene["state"] == FAIL).sum())
+
+    def ok_scenes(self) -> list[str]:
+        return list(self.per_scene.index[self.per_scene["state"] == OK])
+
+    def seed_table(self, metric: str) -> pd.DataFrame:
+        """scene × seed values of ``metric`` over the ok runs (for standard deviations and the bootstrap)."""
+        ok = self.runs[self.runs["status"] == "ok"]
+        if metric not in ok.columns or ok.empty:
+            return pd.DataFrame()
+        return ok.pivot_table(index="scene", columns="seed", values=metric, aggfunc="mean")
+
+
+@dataclass
+class TableResult:
+    spec: TableSpec
+    metrics: dict[str, Metric]
+    dataset: str | None
+    scenes: list[str]
+    entries: list[Entry]
+    common_scenes: list[str]
+    notes: list[str]
+    sweep: str | None = None
+    experiment: str | None = None
+    published: pd.DataFrame | None = None
+    kendall: pd.DataFrame | None = None
+
+
+def _bitdepth(match: dict[str, str]) -> str | None:
+    return match.get("bitdepth")
+
+
+def choose_scenes(spec: TableSpec, runs: pd.DataFrame) -> tuple[str | None, list[str], list[str]]:
+    """The dataset and scene columns: the spec's scenes (paper order) plus any other scene of that dataset that
+    has runs; when the store holds none of the spec's dataset (a smoke sweep on a synthetic scene), the dataset
+    the matched runs have most of. Returns (dataset, scenes, notes)."""
+    notes: list[str] = []
+    datasets = Counter(runs["dataset"].dropna().astype(str)) if len(runs) else Counter()
+    dataset = spec.dataset
+    if dataset not in datasets and datasets:
+        dataset = sorted(datasets.items(), key=lambda kv: (-kv[1], kv[0]))[0][0]
+        notes.append(f"no {spec.dataset} runs: showing the {dataset} scenes")
+        scenes: list[str] = []
+    else:
+        scenes = [s for s in spec.scenes if s not in spec.exclude_scenes]
+    if dataset is not None and len(runs):
+        present = runs[runs["dataset"].astype(str) == dataset]["scene"].astype(str)
+        extra = sorted(set(present) - set(scenes) - set(spec.exclude_scenes))
+        scenes += extra
+    return dataset, scenes, notes
+
+
+def _per_scene(runs: pd.DataFrame, scenes: list[str], columns: list[str]) -> pd.DataFrame:
+    rows = []
+    for s in scenes:
+        r = runs[runs["scene"] == s]
+        ok = r[r["status"] == "ok"]
+        rec: dict = {"scene": s, "n_runs": len(r), "n_failed_runs": len(r) - len(ok),
+                     "state": MISSING if r.empty else (FAIL if ok.empty else OK)}
+        for m in columns:
+            vals = ok[m].dropna().astype(float) if m in ok.columns else pd.Series(dtype=float)
+            rec[m] = float(vals.mean()) if len(vals) else np.nan
+            rec[f"{m}_std"] = float(vals.std(ddof=1)) if len(vals) > 1 else np.nan
+        rows.append(rec)
+    return pd.DataFrame.from_records(rows, columns=["scene", "n_runs", "n_failed_runs", "state"]
+                                     + [c for m in columns for c in (m, f"{m}_std")]).set_index("scene")
+
+
+def _mean_over(ps: pd.DataFrame, metric: str, scenes: list[str]) -> float:
+    sub = ps.loc[[s for s in scenes if s in ps.index]]
+    sub = sub[sub["state"] == OK]
+    vals = sub[metric].dropna() if metric in sub.columns else pd.Series(dtype=float)
+    return float(vals.mean()) if len(vals) else np.nan
+
+
+def dense_ranks(values: dict[int, float], better: str, digits: int, top: int = 3) -> dict[int, int]:
+    """Rank 1..top by the printed (rounded) value; equal printed values share a rank, so a configuration that
+    fills two rows (the ablation's duplicates) gets one rank in both."""
+    clean = {i: round(v, digits) for i, v in values.items() if v is not None and np.isfinite(v)}
+    uniq = sorted(set(clean.values()), reverse=(better == "higher"))
+    pos = {v: k + 1 for k, v in enumerate(uniq)}
+    return {i: pos[v] for i, v in clean.items() if pos[v] <= top}
+
+
+def _rank(entries: list[Entry], metrics: dict[str, Metric], scenes: list[str]) -> None:
+    groups: dict[tuple, list[Entry]] = {}
+    for e in entries:
+        if e.row.rank:
+            groups.setdefault((e.block.name, e.row.group, e.palette), []).append(e)
+    for members in groups.values():
+        cols = sorted({c for e in members for c in e.columns})
+        for m in cols:
+            met = metrics[m]
+            for where in ["mean", *scenes]:
+                vals = {}
+                for i, e in enumerate(members):
+                    if m not in e.columns:
+                        continue
+                    vals[i] = e.summary.get(m) if where == "mean" else (
+                        e.per_scene.at[where, m] if e.per_scene.at[where, "state"] == OK else np.nan)
+                for i, rk in dense_ranks(vals, met.better, met.digits).items():
+                    members[i].ranks[(m, where)] = rk
+
+
+def aggregate(spec: TableSpec, runs: pd.DataFrame, metrics: dict[str, Metric]) -> TableResult:
+    """Every (row, block) of ``spec`` filled from ``runs``; entries with no runs on the table's scenes are left
+    out (rows with no runs are omitted, not an error)."""
+    matched = []
+    for row in spec.rows:
+        for block in spec.blocks:
+            m = {**row.match, **block.match, **row.block_match.get(block.name, {})}
+            matched.append((row, block, m, match_runs(runs, m)))
+    pool = pd.concat([r for *_, r in matched]) if matched else runs.iloc[0:0]
+    dataset, scenes, notes = choose_scenes(spec, pool)
+    entries = []
+    for row, block, m, r in matched:
+        if dataset is not None:
+            r = r[(r["dataset"].astype(str) == dataset) & r["scene"].isin(scenes)]
+        if r.empty:
+            continue
+        cols = [c for c in block.columns if row.columns is None or c in row.columns]
+        ps = _per_scene(r, scenes, cols)
+        e = Entry(row=row, block=block, columns=cols, bitdepth=_bitdepth(m), palette=spec.palette(block, row),
+                  runs=r, per_scene=ps)
+        e.summary = {c: _mean_over(ps, c, scenes) for c in cols}
+        entries.append(e)
+    common = [s for s in scenes if entries and all(e.per_scene.at[s, "state"] == OK for e in entries)]
+    for e in entries:
+        e.common = {c: _mean_over(e.per_scene, c, common) for c in e.columns}
+    _rank(entries, metrics, scenes)
+    if entries:
+        no_runs = [s for s in scenes if all(e.per_scene.at[s, "state"] == MISSING for e in entries)]
+        if no_runs:
+            notes.append("no runs for " + ", ".join(no_runs))
+    return TableResult(spec=spec, metrics=metrics, dataset=dataset, scenes=scenes, entries=entries,
+                       common_scenes=common, notes=notes)

@@ -1,0 +1,109 @@
+"""MLflow → pandas: the seed runs of one experiment, in the MLflow record contract's form (DESIGN.md).
+
+Only ``MlflowClient(tracking_uri)`` with an explicit URI (never the global tracking state). A seed run counts
+when ``tags.rawslam.role = 'seed'``, it is FINISHED (a RUNNING one was interrupted while being logged) and no
+later record superseded it. Params come back as strings and are kept so; booleans are compared lower case.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import pandas as pd
+
+CONTRACT_PARAMS = ("backbone", "dataset", "scene", "bitdepth", "loss", "param", "weighting", "ssim_term", "seed",
+                   "method", "config_hash")
+SEED_FILTER = "tags.`rawslam.role` = 'seed' and attributes.status = 'FINISHED'"
+
+
+class ReportError(RuntimeError):
+    """The runs for a table could not be read; the message names the URI, experiment and table."""
+
+
+def _sqlite_file(uri: str) -> Path | None:
+    if uri.startswith("sqlite:///"):
+        path = uri[len("sqlite:///"):]
+        if path and path != ":memory:":
+            return Path(path)
+    return None
+
+
+def client_for(uri: str):
+    """An ``MlflowClient`` for ``uri``; a SQLite file must already exist (reading never creates a store)."""
+    from mlflow import MlflowClient
+
+    db = _sqlite_file(uri)
+    if db is not None and not db.is_file():
+        raise ReportError(f"no MLflow store at {uri} ({db.resolve()} does not exist); run a sweep first or "
+                          f"pass --tracking-uri")
+    return MlflowClient(tracking_uri=uri)
+
+
+def experiment_id(client, uri: str, experiment: str) -> str:
+    exp = client.get_experiment_by_name(experiment)
+    if exp is None or exp.lifecycle_stage == "deleted":
+        names = [e.name for e in client.search_experiments()]
+        raise ReportError(f"experiment {experiment!r} not found at {uri} (experiments there: "
+                          f"{', '.join(names) or 'none'})")
+    return exp.experiment_id
+
+
+def _norm(value: str | None) -> str | None:
+    if value is None:
+        return None
+    v = str(value)
+    return v.lower() if v.lower() in ("true", "false") else v
+
+
+def load_seed_runs(uri: str, experiment: str, sweep: str | None = None) -> pd.DataFrame:
+    """One row per seed run: ``run_id, status, sweep, failure_reason, artifact_uri, <params>, <metrics>``.
+
+    ``status`` is the ``rawslam.status`` tag (``ok`` | ``failed``). Duplicate records of one (config_hash, seed)
+    keep the latest. Empty frame (with the param columns) when the experiment has no seed runs.
+    """
+    client = client_for(uri)
+    exp_id = experiment_id(client, uri, experiment)
+    filt = SEED_FILTER
+    if sweep:
+        filt += f" and tags.`rawslam.sweep` = '{sweep}'"
+    runs, token = [], None
+    while True:  # page through: search_runs returns at most max_results per call
+        page = client.search_runs([exp_id], filter_string=filt, max_results=1000, page_token=token)
+        runs.extend(page)
+        token = page.token
+        if not token:
+            break
+    records = []
+    for run in runs:
+        tags = run.data.tags
+        if tags.get("rawslam.superseded_by"):
+            continue
+        rec = {"run_id": run.info.run_id, "start_time": run.info.start_time or 0,
+               "artifact_uri": run.info.artifact_uri, "sweep": tags.get("rawslam.sweep"),
+               "status": (tags.get("rawslam.status") or "failed").lower(),
+               "failure_reason": tags.get("rawslam.failure_reason")}
+        for k, v in run.data.params.items():
+            rec[k] = _norm(v)
+        for k, v in run.data.metrics.items():
+            if not k.startswith(("frame/", "system/")):
+                rec[k] = float(v)
+        records.append(rec)
+    df = pd.DataFrame.from_records(records)
+    for col in ("run_id", "status", "sweep", "start_time", *CONTRACT_PARAMS):
+        if col not in df.columns:
+            df[col] = pd.Series(dtype=object)
+    if len(df):
+        key = df["config_hash"].fillna(df["run_id"]).astype(str) + "/" + df["seed"].fillna("").astype(str)
+        df = df.assign(_key=key).sort_values("start_time").drop_duplicates("_key", keep="last").drop(columns="_key")
+        # short scene names (contract); tolerate "rawslam/bottles" from outside scripts
+        df["scene"] = df["scene"].astype(str).str.split("/").str[-1]
+    return df.reset_index(drop=True)
+
+
+def match_runs(df: pd.DataFrame, match: dict[str, str]) -> pd.DataFrame:
+    """Runs whose recorded params equal every ``match`` item (a missing param never matches)."""
+    mask = pd.Series(True, index=df.index)
+    for k, v in match.items():
+        if k not in df.columns:
+            return df.iloc[0:0]
+        mask &= df[k].astype(str).str.lower() == str(v).lower()
+    return df[mask]

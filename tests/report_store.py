@@ -1,0 +1,54 @@
+"""Seed runs in the MLflow record contract's form, logged with ``mlflow.MlflowClient`` directly (as an outside
+script would), for the report tests."""
+from __future__ import annotations
+
+from mlflow import MlflowClient
+
+PRESETS = {  # recorded params of the method presets (conf/method/*.yaml)
+    "baseline_ldr": dict(backbone="monogs", loss="l1", param="linear", weighting="none", ssim_term="true", bitdepth="8"),
+    "ours_ldr": dict(backbone="monogs", loss="reinhard", param="log", weighting="scharr", ssim_term="true", bitdepth="8"),
+    "vanilla_hdr": dict(backbone="monogs", loss="l1", param="linear", weighting="none", ssim_term="false", bitdepth="16"),
+    "ours_hdr": dict(backbone="monogs", loss="reinhard", param="log", weighting="scharr", ssim_term="true", bitdepth="16"),
+    "splatam_ldr": dict(backbone="splatam", loss="l1", param="linear", weighting="none", ssim_term="true", bitdepth="8"),
+    "hdr_module": dict(backbone="monogs", loss="l1", param="log", weighting="none", ssim_term="false", bitdepth="16"),
+    "ablation_ldr_reinhard_log": dict(backbone="monogs", loss="reinhard", param="log", weighting="none",
+                                      ssim_term="true", bitdepth="8"),
+    "ablation_hdr_reinhard_log": dict(backbone="monogs", loss="reinhard", param="log", weighting="none",
+                                      ssim_term="false", bitdepth="16"),
+}
+
+
+def log_seed(client: MlflowClient, exp_id: str, *, method: str, scene: str, seed: int, metrics: dict | None,
+             dataset: str = "rawslam", status: str = "ok", sweep: str = "main", params: dict | None = None,
+             artifacts: dict | None = None) -> str:
+    p = dict(PRESETS[method]) if method in PRESETS else {}
+    p.update(params or {})
+    p.update(dataset=dataset, scene=scene, seed=str(seed), method=method,
+             config_hash=f"{method}-{dataset}-{scene}"[:40])
+    tags = {"rawslam.role": "seed", "rawslam.status": status, "rawslam.sweep": sweep,
+            "rawslam.config_hash": p["config_hash"], "rawslam.code_version": "test"}
+    if status == "failed":
+        tags["rawslam.failure_reason"] = "ATE above the scene threshold"
+    run = client.create_run(exp_id, tags=tags, run_name=f"{method}/{scene}/seed{seed}")
+    rid = run.info.run_id
+    for k, v in p.items():
+        client.log_param(rid, k, v)
+    for k, v in (metrics or {}).items():
+        client.log_metric(rid, k, float(v))
+    for name, text in (artifacts or {}).items():
+        import tempfile
+        from pathlib import Path
+
+        with tempfile.TemporaryDirectory() as d:
+            f = Path(d) / name
+            f.write_text(text)
+            client.log_artifact(rid, str(f))
+    client.set_terminated(rid, "FINISHED")
+    return rid
+
+
+def make_store(tmp_path, experiment: str = "rawslam") -> tuple[str, MlflowClient, str]:
+    uri = f"sqlite:///{tmp_path}/mlflow.db"
+    client = MlflowClient(tracking_uri=uri)
+    exp_id = client.create_experiment(experiment, artifact_location=str(tmp_path / "artifacts"))
+    return uri, client, exp_id
