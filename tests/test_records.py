@@ -282,6 +282,9 @@ def test_resume_false_rerun_keeps_one_record_per_seed(tmp_path, store):
     assert summary["n_seeds"] == 1 and summary["metrics"]["ate_rmse_cm"] == pytest.approx(5.0)
     assert client(store).get_run(ids[0]).data.tags["rawslam.superseded_by"] == new_id
     assert find_finished_seed(store, "rawslam-test", "a1b2c3d4e5f6", 0, retries=0) == new_id
+    # syncing the old job dir again must not turn its stale record into the newest one
+    assert log_seed_dir(tmp_path / "job" / "seed_0", parent_run_id=parent, retries=0) == ids[0]
+    assert update_parent(store, parent, retries=0)["seeds"]["0"] == new_id
 
 
 # --- outside runs --------------------------------------------------------------------------------------

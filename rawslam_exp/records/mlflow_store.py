@@ -390,8 +390,7 @@ def log_seed_dir(seed_dir: str | Path, *, uri: str | None = None, experiment: st
                  retry_wait_s: float = 1.0) -> str:
     """Log one seed dir as a seed run (idempotent) and return its run id.
 
-    Already logged (status.json's ``mlflow_run_id`` is in this store, terminal and not superseded): nothing
-    is sent. A run left RUNNING by an interrupted earlier attempt is marked KILLED and tagged
+    Already logged (status.json's ``mlflow_run_id`` is in this store and terminal): nothing is sent. A run left RUNNING by an interrupted earlier attempt is marked KILLED and tagged
     ``rawslam.superseded_by``; a new run is logged. ``uri`` / ``experiment`` default to status.json's.
     ``mlflow_status`` (the status the finished record gets): FINISHED for ok and failed-by-the-rule seeds,
     KILLED for a seed process that died (resume reruns it); default ``infer_mlflow_status``.
@@ -427,7 +426,9 @@ def _log_seed_dir(tr: Tracker, seed_dir: Path, status: dict, experiment: str,
 
     old_id = status.get("mlflow_run_id")
     old = _existing_record(tr, old_id) if old_id else None
-    if old is not None and _complete(old):
+    # Terminal = this dir's record is complete. (A record superseded by a later rerun is still this dir's
+    # complete record: re-logging it would make stale results the newest.)
+    if old is not None and old.info.status != "RUNNING":
         if parent_run_id and not old.data.tags.get(TAG_PARENT):  # logged before its parent existed
             tr.call("set_tag", old_id, TAG_PARENT, parent_run_id)
         return old_id
@@ -461,7 +462,7 @@ def _log_seed_dir(tr: Tracker, seed_dir: Path, status: dict, experiment: str,
                   tags={TAG_ROLE: ROLE_SEED, TAG_HASH: tags.get(TAG_HASH, "")},
                   run_name=f"seed_{seed}" if seed is not None else seed_dir.name)
     run_id = run.info.run_id
-    if old is not None:  # an interrupted or replaced earlier attempt: keep it, but out of the way
+    if old is not None:  # an interrupted earlier attempt: keep it, but out of the way
         tr.call("set_tag", old_id, TAG_SUPERSEDED_BY, run_id)
         if old.info.status == "RUNNING":
             tr.call("set_terminated", old_id, "KILLED")
