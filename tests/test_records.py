@@ -113,6 +113,9 @@ def test_write_status_merges_atomically_and_rejects_typos(tmp_path):
     with pytest.raises(ValueError, match="status.json"):
         rundir.write_status(d, status="done")
     assert [p.name for p in d.iterdir()] == ["status.json"]  # no temp files left behind
+    rundir.write_status(d, status="failed", reason="r", mlflow_run_id="abc")
+    st = rundir.write_status(d, status="running")  # a new attempt in the same dir
+    assert (st["reason"], st["finished"], st["mlflow_run_id"], st["config_hash"]) == (None, None, None, "h")
     with pytest.raises(FileNotFoundError, match="status.json"):
         rundir.read_status(tmp_path / "nowhere")
 

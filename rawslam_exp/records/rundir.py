@@ -106,6 +106,8 @@ def read_json(run_dir: str | Path, name: str, default: Any = ...) -> Any:
 def write_status(run_dir: str | Path, **fields: Any) -> dict:
     """Update ``status.json`` with ``fields`` (merged into the current file, defaults filled) atomically.
 
+    ``status="running"`` starts a new attempt: ``reason``, ``finished`` and ``mlflow_run_id`` are reset
+    unless given.
     Returns the status written. Unknown keys and a status outside running|ok|failed raise ``ValueError``.
     """
     unknown = sorted(set(fields) - set(STATUS_FIELDS))
@@ -113,6 +115,10 @@ def write_status(run_dir: str | Path, **fields: Any) -> dict:
         raise ValueError(f"{Path(run_dir) / STATUS_FILE}: unknown status field(s) {unknown}; "
                          f"expected any of {sorted(STATUS_FIELDS)}")
     current = read_json(run_dir, STATUS_FILE, default={})
+    if fields.get("status") == "running":
+        # A new attempt in the same dir: the previous attempt's verdict and MLflow run no longer describe
+        # it (keeping the old run id would make log_seed_dir think the new results are already logged).
+        current = {k: v for k, v in current.items() if k not in ("reason", "finished", "mlflow_run_id")}
     status = {**STATUS_FIELDS, **current, **fields}
     if status["status"] not in STATUS_VALUES:
         raise ValueError(f"{Path(run_dir) / STATUS_FILE}: status: expected one of {STATUS_VALUES}, "
