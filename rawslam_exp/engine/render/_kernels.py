@@ -4,7 +4,15 @@ All kernels are dtype-generic (float32 / float64). Constants come in as arrays o
 float32 arithmetic stays float32 (a Python float literal would promote it to float64 in numba).
 Conventions are those of ``reference.py``; the step names follow it.
 
-Layout of the per-Gaussian projection record ``p2d`` (N, 7): u, v, conic a, b, c, camera z, radius.
+Layout of the per-Gaussian projection record ``p2d`` (N, 7): u, v, conic a, b, c, camera z, radius;
+``ext`` (N, 2): half-widths of the alpha ≥ threshold ellipse (−1: the Gaussian never reaches it).
+
+What makes the compositing loops fast (measured on the 2-core AVX-512 dev machine): each (tile,
+Gaussian) pair visits only the 8-pixel row chunks of its alpha ≥ threshold ellipse's bounding box; the
+lane loop has a fixed trip count of 8, reads nothing but one flat per-pixel state array (indexed with
+unsigned integers, so numba emits no negative-index wraparound), uses a polynomial exp and selects
+instead of branches, and the kernels use ``error_model="numpy"`` (the default Python error model puts
+a zero-divisor branch before every division, which alone stopped the backward loop vectorising).
 """
 from __future__ import annotations
 
@@ -15,6 +23,8 @@ from numba import njit, prange
 
 TILE = 16
 TILE_PIX = TILE * TILE
+# error_model="numpy" everywhere: numba's default inserts a zero-divisor check (to raise
+# ZeroDivisionError) before every division, and that branch stops LLVM vectorising the lane loops.
 # Value-safe fast-math: reassociation and contraction (needed to vectorise the reductions), but no
 # 'nnan'/'ninf', so the threshold and stop comparisons keep their IEEE meaning.
 FM = {"nsz", "arcp", "contract", "afn", "reassoc"}
@@ -37,7 +47,7 @@ def make_consts(alpha_threshold: float, dtype) -> np.ndarray:
     return c
 
 
-@njit(inline="always", fastmath=FM)
+@njit(inline="always", fastmath=FM, error_model="numpy")
 def _exp(x, lo, one):
     """exp for x ≤ 0, vectorisable: exp(x) = p(x/64)^64 with p the degree-7 Taylor polynomial.
 
@@ -56,7 +66,7 @@ def _exp(x, lo, one):
     return p * p
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, error_model="numpy")
 def project_fwd(means, quats, scales, w2c, cam, width, height, cst, p2d, rect, visible):
     """quat_scale_to_covar + world_to_cam + persp_proj + conic/radius + visibility + tile rectangle."""
     n = means.shape[0]
@@ -73,7 +83,7 @@ def project_fwd(means, quats, scales, w2c, cam, width, height, cst, p2d, rect, v
             _project_one(i, ch, means, quats, scales, w2c, cam, cst, p2d, rect, visible, scratch, tw, th)
 
 
-@njit(inline="always")
+@njit(inline="always", error_model="numpy")
 def _project_one(i, ch, means, quats, scales, w2c, cam, cst, p2d, rect, visible, scratch, tw, th):
     fx, fy, cx, cy = cam[0], cam[1], cam[2], cam[3]
     lxp, lxn, lyp, lyn = cam[4], cam[5], cam[6], cam[7]
@@ -151,7 +161,7 @@ def _project_one(i, ch, means, quats, scales, w2c, cam, cst, p2d, rect, visible,
         rect[i, 3] = min(max(math.floor((v + r + cst[C_TILEM1]) / cst[C_TILE]), 0), th)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def isect_tiles(p2d, rect, visible, n_tiles, tw):
     """Depth sort (stable) and counting sort by tile.
 
@@ -199,32 +209,42 @@ def isect_tiles(p2d, rect, visible, n_tiles, tw):
     return tile_offsets, tile_gids, g_offsets, g_pairs
 
 
-@njit(inline="always", fastmath=FM)
-def _span_rows(my, a, b, c, r2, y0, y1):
-    """Rows [ya, yb] of the tile [y0, y1) that the ellipse aΔx² + 2bΔxΔy + cΔy² ≤ r2 can reach."""
-    det = a * c - b * b
-    hy = math.sqrt(r2 * a / det)
+@njit(parallel=True, cache=True, fastmath=FM, error_model="numpy")
+def ellipse_extent(p2d, opac, visible, cst, ext):
+    """Half-widths (x, y) of each Gaussian's alpha ≥ threshold ellipse, aΔx² + 2bΔxΔy + cΔy² ≤ r2 with
+    r2 = 2·ln(o/threshold), slightly enlarged to cover rounding; (−1, −1) when it never reaches the
+    threshold. Computed once per Gaussian, not per (tile, Gaussian) pair."""
+    one, thr = cst[C_ONE], cst[C_THR]
+    for g in prange(p2d.shape[0]):
+        o = opac[g]
+        if not (visible[g] and o >= thr):
+            ext[g, 0] = -one
+            ext[g, 1] = -one
+            continue
+        a, b, c = p2d[g, 2], p2d[g, 3], p2d[g, 4]
+        r2 = cst[C_TWO] * math.log(o / thr) * (one + cst[C_MARGIN_REL]) + cst[C_MARGIN_ABS]
+        det = a * c - b * b
+        ext[g, 0] = math.sqrt(r2 * c / det)
+        ext[g, 1] = math.sqrt(r2 * a / det)
+
+
+@njit(inline="always", fastmath=FM, error_model="numpy")
+def _span_box(mx, my, hx, hy, x0, x1, y0, y1):
+    """Bounding box of the alpha ≥ threshold ellipse within the tile: rows [ya, yb] and 8-pixel chunks
+    [la, lb] (empty when la > lb or ya > yb).
+
+    The compositing loops run over whole 8-lane chunks: a fixed trip count vectorises with no remainder
+    loop, and the exact per-pixel alpha test makes the extra lanes harmless. One box per (tile,
+    Gaussian) instead of a span per row: for few-pixel footprints the chunks are nearly the same and
+    the per-row square root and divisions cost more than the lanes they would save.
+    """
     ya = max(int(math.floor(my - hy)), y0)
     yb = min(int(math.ceil(my + hy)), y1 - 1)
-    return ya, yb
-
-
-@njit(inline="always", fastmath=FM)
-def _span_chunks(mx, dy, a, b, c, r2, x0, x1, zero):
-    """8-pixel chunks [la, lb] of a tile row that hold the ellipse's span (la > lb: none).
-
-    The compositing loops run over whole 8-lane chunks: a fixed trip count vectorises with no
-    remainder loop, and the exact per-pixel alpha test makes the extra lanes harmless.
-    """
-    disc = b * b * dy * dy - a * (c * dy * dy - r2)
-    if disc < zero:
-        return 1, 0
-    sq = math.sqrt(disc)
-    xa = max(int(math.floor(mx + (b * dy - sq) / a)), x0)
-    xb = min(int(math.ceil(mx + (b * dy + sq) / a)), x1 - 1)
+    xa = max(int(math.floor(mx - hx)), x0)
+    xb = min(int(math.ceil(mx + hx)), x1 - 1)
     if xb < xa:
-        return 1, 0
-    return (xa - x0) >> 3, (xb - x0) >> 3
+        return 1, 0, 1, 0
+    return ya, yb, (xa - x0) >> 3, (xb - x0) >> 3
 
 
 # row offsets of the flat per-pixel state arrays; unsigned so that indexing never takes numba's
@@ -233,8 +253,8 @@ _U = np.uint64(TILE_PIX)
 _U2, _U3, _U4, _U5, _U6, _U7, _U8, _U9, _U10 = (np.uint64(k * TILE_PIX) for k in range(2, 11))
 
 
-@njit(parallel=True, cache=True, fastmath=FM)
-def raster_fwd(p2d, opac, colors, tile_offsets, tile_gids, width, height, cst, coords, bg,
+@njit(parallel=True, cache=True, fastmath=FM, error_model="numpy")
+def raster_fwd(p2d, ext, opac, colors, tile_offsets, tile_gids, width, height, cst, coords, bg,
                out_color, out_depth, out_alpha, out_T, out_nc):
     """rasterize_to_pixels, forward: front-to-back compositing per tile, visiting only the 8-pixel row
     chunks that intersect each Gaussian's alpha ≥ threshold ellipse (the per-pixel test stays exact)."""
@@ -262,18 +282,16 @@ def raster_fwd(p2d, opac, colors, tile_offsets, tile_gids, width, height, cst, c
         for k in range(tile_offsets[t], tile_offsets[t + 1]):
             kf += one
             g = tile_gids[k]
-            o = opac[g]
-            if not (o >= thr):
+            if not (ext[g, 0] >= zero):
                 continue
+            o = opac[g]
             mx, my = p2d[g, 0], p2d[g, 1]
             a, b, c, z = p2d[g, 2], p2d[g, 3], p2d[g, 4], p2d[g, 5]
             c0, c1, c2 = colors[g, 0], colors[g, 1], colors[g, 2]
-            r2 = cst[C_TWO] * math.log(o / thr) * (one + cst[C_MARGIN_REL]) + cst[C_MARGIN_ABS]
-            ya, yb = _span_rows(my, a, b, c, r2, y0, y1)
+            ya, yb, la, lb = _span_box(mx, my, ext[g, 0], ext[g, 1], x0, x1, y0, y1)
             cnt = zero
             for py in range(ya, yb + 1):
                 dy = my - coords[py]
-                la, lb = _span_chunks(mx, dy, a, b, c, r2, x0, x1, zero)
                 cyy = c * dy * dy
                 for ch in range(la, lb + 1):
                     base = np.uint64((py - y0) * TILE + ch * 8)
@@ -317,8 +335,8 @@ def raster_fwd(p2d, opac, colors, tile_offsets, tile_gids, width, height, cst, c
                 out_nc[py, px] = int(st[6 * TILE_PIX + i])
 
 
-@njit(parallel=True, cache=True, fastmath=FM)
-def raster_bwd(p2d, opac, colors, tile_offsets, tile_gids, width, height, cst, coords, bg,
+@njit(parallel=True, cache=True, fastmath=FM, error_model="numpy")
+def raster_bwd(p2d, ext, opac, colors, tile_offsets, tile_gids, width, height, cst, coords, bg,
                out_T, out_nc, g_color, g_depth, g_alpha, pair_grads):
     """rasterize_to_pixels, backward (3DGS reverse traversal from the final transmittance).
 
@@ -364,14 +382,13 @@ def raster_bwd(p2d, opac, colors, tile_offsets, tile_gids, width, height, cst, c
             k = start + kl
             kf -= one                     # kf = kl as a float; a pixel takes part iff kl < n_contrib
             g = tile_gids[k]
-            o = opac[g]
-            if not (o >= thr):
+            if not (ext[g, 0] >= zero):
                 continue
+            o = opac[g]
             mx, my = p2d[g, 0], p2d[g, 1]
             a, b, c, z = p2d[g, 2], p2d[g, 3], p2d[g, 4], p2d[g, 5]
             c0, c1, c2 = colors[g, 0], colors[g, 1], colors[g, 2]
-            r2 = cst[C_TWO] * math.log(o / thr) * (one + cst[C_MARGIN_REL]) + cst[C_MARGIN_ABS]
-            ya, yb = _span_rows(my, a, b, c, r2, y0, y1)
+            ya, yb, la, lb = _span_box(mx, my, ext[g, 0], ext[g, 1], x0, x1, y0, y1)
             s_u = zero
             s_v = zero
             s_a = zero
@@ -384,7 +401,6 @@ def raster_bwd(p2d, opac, colors, tile_offsets, tile_gids, width, height, cst, c
             s_z = zero
             for py in range(ya, yb + 1):
                 dy = my - coords[py]
-                la, lb = _span_chunks(mx, dy, a, b, c, r2, x0, x1, zero)
                 cyy = c * dy * dy
                 for ch in range(la, lb + 1):
                     base = np.uint64((py - y0) * TILE + ch * 8)
@@ -438,7 +454,7 @@ def raster_bwd(p2d, opac, colors, tile_offsets, tile_gids, width, height, cst, c
             pair_grads[k, 9] = s_z
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, error_model="numpy")
 def reduce_pairs(pair_grads, g_offsets, g_pairs, out):
     """Sum each Gaussian's per-pair gradient rows (Gaussian-major map, so no atomics)."""
     n = out.shape[0]
@@ -451,7 +467,7 @@ def reduce_pairs(pair_grads, g_offsets, g_pairs, out):
                 out[g, k] += pair_grads[p, k]
 
 
-@njit(inline="always")
+@njit(inline="always", error_model="numpy")
 def _mm(A, B, out):
     """out = A @ B for small dense matrices (BLAS calls per Gaussian would cost more than the maths)."""
     for r in range(A.shape[0]):
@@ -462,7 +478,7 @@ def _mm(A, B, out):
             out[r, c] = acc
 
 
-@njit(inline="always")
+@njit(inline="always", error_model="numpy")
 def _mmT(A, B, out):
     """out = A @ Bᵀ."""
     for r in range(A.shape[0]):
@@ -473,7 +489,7 @@ def _mmT(A, B, out):
             out[r, c] = acc
 
 
-@njit(inline="always")
+@njit(inline="always", error_model="numpy")
 def _mTm(A, B, out):
     """out = Aᵀ @ B."""
     for r in range(A.shape[1]):
@@ -484,7 +500,7 @@ def _mTm(A, B, out):
             out[r, c] = acc
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, error_model="numpy")
 def project_bwd(means, quats, scales, w2c, cam, visible, cst, g2d,
                 g_means, g_quats, g_scales, g_pose):
     """Backward of project_fwd: (du, dv, da, db, dc, dz) per Gaussian → means, quats, scales, w2c rows.

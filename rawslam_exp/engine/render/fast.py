@@ -72,10 +72,12 @@ class RasterizeFast(torch.autograd.Function):
         alpha = np.empty((height, width), dt)
         T = np.empty((height, width), dt)
         nc = np.empty((height, width), np.int32)
-        kn.raster_fwd(p2d, o, c, tile_offsets, tile_gids, width, height, cst, coords, bg,
+        ext = np.empty((n, 2), dt)
+        kn.ellipse_extent(p2d, o, visible, cst, ext)
+        kn.raster_fwd(p2d, ext, o, c, tile_offsets, tile_gids, width, height, cst, coords, bg,
                       color, depth, alpha, T, nc)
         ctx.save_for_backward(means, quats, scales, w2c)
-        ctx.np_state = (m, q, s, w, o, c, bg, cam, cst, p2d, visible, tile_offsets, tile_gids,
+        ctx.np_state = (m, q, s, w, o, c, bg, cam, cst, p2d, ext, visible, tile_offsets, tile_gids,
                         g_offsets, g_pairs, coords, T, nc, width, height)
         vis_t = torch.from_numpy(visible)
         ctx.mark_non_differentiable(vis_t)
@@ -84,15 +86,12 @@ class RasterizeFast(torch.autograd.Function):
 
     @staticmethod
     def backward(ctx, g_color, g_depth, g_alpha, _g_vis):
-        (m, q, s, w, o, c, bg, cam, cst, p2d, visible, tile_offsets, tile_gids, g_offsets, g_pairs,
+        (m, q, s, w, o, c, bg, cam, cst, p2d, ext, visible, tile_offsets, tile_gids, g_offsets, g_pairs,
          coords, T, nc, width, height) = ctx.np_state
         dt = p2d.dtype
         n = m.shape[0]
         tdt = ctx.saved_tensors[0].dtype
-        zeros_img = None
-
         def img(g, shape):
-            nonlocal zeros_img
             if g is None:
                 return np.zeros(shape, dt)
             return _np(g.reshape(shape), dt)
@@ -102,7 +101,7 @@ class RasterizeFast(torch.autograd.Function):
         gA = img(g_alpha, (height, width))
         n_pairs = tile_gids.shape[0]
         pair_grads = np.zeros((n_pairs, 10), dt)
-        kn.raster_bwd(p2d, o, c, tile_offsets, tile_gids, width, height, cst, coords, bg,
+        kn.raster_bwd(p2d, ext, o, c, tile_offsets, tile_gids, width, height, cst, coords, bg,
                       T, nc, gC, gD, gA, pair_grads)
         g_g = np.empty((n, 10), dt)
         kn.reduce_pairs(pair_grads, g_offsets, g_pairs, g_g)
