@@ -18,31 +18,39 @@ blocks:
   - {name: HDR, palette: hdr, match: {bitdepth: "16"}, columns: [ate_rmse_cm, psnr, ssim, lpips, psnr_mu]}
 rows:
   - key: r1_base
+    label: "MonoGS* / Vanilla HDR"
     toggles: [false, "*", false, false]
     match: {backbone: monogs, loss: l1, param: linear, weighting: none}
     block_match: {LDR: {ssim_term: "true"}, HDR: {ssim_term: "false"}}
   - key: r2_log
+    label: "+ log"
     toggles: [false, "*", false, true]
     match: {backbone: monogs, loss: l1, param: log, weighting: none}
     block_match: {LDR: {ssim_term: "true"}, HDR: {ssim_term: "false"}}
   - key: r3_reinhard
+    label: "+ Reinhard"
     toggles: [false, "*", true, false]
     match: {backbone: monogs, loss: reinhard, param: linear, weighting: none}
     block_match: {LDR: {ssim_term: "true"}, HDR: {ssim_term: "false"}}
   - key: r4_reinhard_log
+    label: "+ Reinhard + log"
     toggles: [false, "*", true, true]
     match: {backbone: monogs, loss: reinhard, param: log, weighting: none}
     block_match: {LDR: {ssim_term: "true"}, HDR: {ssim_term: "false"}}
   - key: r5_no_ssim
+    label: "+ Reinhard + log, no SSIM"
     section: true
     toggles: [false, false, true, true]
     match: {backbone: monogs, loss: reinhard, param: log, weighting: none, ssim_term: "false"}
   - key: r6_weight_no_ssim
+    label: "+ Weight + Reinhard + log, no SSIM"
     toggles: [true, false, true, true]
     match: {backbone: monogs, loss: reinhard, param: log, weighting: scharr, ssim_term: "false"}
   - key: r7_ssim
+    label: "+ SSIM + Reinhard + log"
     toggles: [false, true, true, true]
     match: {backbone: monogs, loss: reinhard, param: log, weighting: none, ssim_term: "true"}
   - key: r8_full
+    label: "Full (Ours)"
     toggles: [true, true, true, true]
     match: {backbone: monogs, loss: reinhard, param: log, weighting: scharr, ssim_term: "true"}

@@ -31,10 +31,10 @@ def log_seed(client: MlflowClient, exp_id: str, *, method: str, scene: str, seed
         tags["rawslam.failure_reason"] = "ATE above the scene threshold"
     run = client.create_run(exp_id, tags=tags, run_name=f"{method}/{scene}/seed{seed}")
     rid = run.info.run_id
-    for k, v in p.items():
-        client.log_param(rid, k, v)
-    for k, v in (metrics or {}).items():
-        client.log_metric(rid, k, float(v))
+    from mlflow.entities import Metric, Param
+
+    client.log_batch(rid, params=[Param(k, str(v)) for k, v in p.items()],
+                     metrics=[Metric(k, float(v), 0, 0) for k, v in (metrics or {}).items()])
     for name, text in (artifacts or {}).items():
         import tempfile
         from pathlib import Path
@@ -47,8 +47,15 @@ def log_seed(client: MlflowClient, exp_id: str, *, method: str, scene: str, seed
     return rid
 
 
-def make_store(tmp_path, experiment: str = "rawslam") -> tuple[str, MlflowClient, str]:
-    uri = f"sqlite:///{tmp_path}/mlflow.db"
+def make_store(tmp_path, experiment: str = "rawslam", template=None) -> tuple[str, MlflowClient, str]:
+    """A fresh SQLite store under ``tmp_path`` (a copy of ``template``, an already migrated empty database: the
+    MLflow schema takes seconds to create) with one experiment."""
+    import shutil
+
+    db = tmp_path / "mlflow.db"
+    if template is not None and not db.exists():
+        shutil.copyfile(template, db)
+    uri = f"sqlite:///{db}"
     client = MlflowClient(tracking_uri=uri)
-    exp_id = client.create_experiment(experiment, artifact_location=str(tmp_path / "artifacts"))
+    exp_id = client.create_experiment(experiment, artifact_location=str(tmp_path / f"artifacts-{experiment}"))
     return uri, client, exp_id

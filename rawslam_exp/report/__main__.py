@@ -49,7 +49,7 @@ def main(argv: list[str] | None = None) -> int:
                                  out=args.out, formats=formats, ate=args.ate, compare=args.compare_published,
                                  data_root=args.data_root)
     except (ReportError, SpecError) as exc:
-        console.print(f"[red]report {args.table}: {exc}[/red]")
+        print(f"report {args.table}: {exc}", file=sys.stderr)  # plain: one unwrapped line
         return 2
     for table, paths in written.items():
         console.print(f"{table}: " + (", ".join(str(p) for p in paths) if paths else "nothing written"))

@@ -79,13 +79,14 @@ def _bitdepth(match: dict[str, str]) -> str | None:
 
 def choose_scenes(spec: TableSpec, runs: pd.DataFrame) -> tuple[str | None, list[str], list[str]]:
     """The dataset and scene columns: the spec's scenes (paper order) plus any other scene of that dataset that
-    has runs; when the store holds none of the spec's dataset (a smoke sweep on a synthetic scene), the dataset
-    the matched runs have most of. Returns (dataset, scenes, notes)."""
+    has runs; when the store holds none of the spec's dataset, one of the spec's ``fallback_datasets`` (default
+    synthetic: a smoke sweep) that the matched runs have most of. Returns (dataset, scenes, notes)."""
     notes: list[str] = []
     datasets = Counter(runs["dataset"].dropna().astype(str)) if len(runs) else Counter()
     dataset = spec.dataset
-    if dataset not in datasets and datasets:
-        dataset = sorted(datasets.items(), key=lambda kv: (-kv[1], kv[0]))[0][0]
+    fallback = {d: n for d, n in datasets.items() if d in spec.fallback_datasets}
+    if dataset not in datasets and fallback:
+        dataset = sorted(fallback.items(), key=lambda kv: (-kv[1], kv[0]))[0][0]
         notes.append(f"no {spec.dataset} runs: showing the {dataset} scenes")
         scenes: list[str] = []
     else:
@@ -123,7 +124,8 @@ def _mean_over(ps: pd.DataFrame, metric: str, scenes: list[str]) -> float:
 def dense_ranks(values: dict[int, float], better: str, digits: int, top: int = 3) -> dict[int, int]:
     """Rank 1..top by the printed (rounded) value; equal printed values share a rank, so a configuration that
     fills two rows (the ablation's duplicates) gets one rank in both."""
-    clean = {i: round(v, digits) for i, v in values.items() if v is not None and np.isfinite(v)}
+    # the printed string, not round(): round(0.5195, 3) and f"{0.5195:.3f}" disagree
+    clean = {i: float(f"{v:.{digits}f}") for i, v in values.items() if v is not None and np.isfinite(v)}
     uniq = sorted(set(clean.values()), reverse=(better == "higher"))
     pos = {v: k + 1 for k, v in enumerate(uniq)}
     return {i: pos[v] for i, v in clean.items() if pos[v] <= top}

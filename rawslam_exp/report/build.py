@@ -29,8 +29,13 @@ def build_table(name: str, runs: pd.DataFrame, *, ate: str = "ate_rmse_cm", comp
     res = aggregate(spec, runs, load_metrics(Path(reports_dir)))
     res.experiment, res.sweep = experiment, sweep
     res.published = load_published(spec)
+    if res.published is not None and res.dataset != spec.dataset:
+        # the paper's values are for its own scenes; a smoke sweep on a synthetic scene is not compared
+        res.published = None
+        if compare:
+            res.notes.append(f"the paper's values are for {spec.dataset} scenes: not compared")
     if compare:
-        if res.published is None:
+        if res.published is None and spec.published is not None and not spec.published.is_file():
             res.notes.append(f"no published values for this table ({spec.published})")
         res.kendall = kendall_frame(res)
     return res

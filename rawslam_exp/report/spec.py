@@ -87,6 +87,9 @@ class TableSpec:
     toggles: list[str] = field(default_factory=list)
     toggles_tex: list[str] = field(default_factory=list)
     common_subset: list[str] = field(default_factory=list)
+    # datasets shown when the store has no run of ``dataset`` (smoke sweeps run on synthetic scenes); a real
+    # dataset never stands in for another (a TUM table never shows RawSLAM runs)
+    fallback_datasets: list[str] = field(default_factory=lambda: ["synthetic"])
 
     def palette(self, block: Block, row: Row) -> str:
         if block.palette:
@@ -163,7 +166,8 @@ def load_spec(name: str, reports_dir: Path | str = REPORTS_DIR) -> TableSpec:
                      reference=data.get("reference"), groups=dict(data.get("groups") or {}),
                      toggles=list(data.get("toggles") or []),
                      toggles_tex=list(data.get("toggles_tex") or data.get("toggles") or []),
-                     common_subset=list(data.get("common_subset") or []))
+                     common_subset=list(data.get("common_subset") or []),
+                     fallback_datasets=[str(d) for d in data.get("fallback_datasets", ["synthetic"]) or []])
     if layout == "dataset":
         return spec
     if data.get("blocks"):
