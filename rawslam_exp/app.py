@@ -167,7 +167,7 @@ def run_job(cfg: DictConfig, *, job_dir: str | Path | None = None, progress: boo
     """Run every seed of one configuration; returns one summary dict per seed."""
     from rawslam_exp.records import mlflow_store as store
     from rawslam_exp.records.hashing import code_version, config_hash
-    from rawslam_exp.records.rundir import read_status, seed_dir, write_json, write_status
+    from rawslam_exp.records.rundir import read_json, read_status, seed_dir, utc_now, write_json, write_status
     from rawslam_exp.runner import open_configured_scene
 
     validate_config(cfg)
@@ -185,7 +185,8 @@ def run_job(cfg: DictConfig, *, job_dir: str | Path | None = None, progress: boo
     tags = {"rawslam.role": "seed", "rawslam.config_hash": chash, "rawslam.sweep": str(cfg.sweep_name),
             "rawslam.code_version": code, "rawslam.scene_digest": scene.digest,
             **{f"rawslam.choice.{k}": v for k, v in choices.items() if not k.startswith("hydra/")}}
-    uri, experiment = str(cfg.mlflow.uri), str(cfg.mlflow.experiment)
+    # absolute, so a later sync from another directory logs to the same store
+    uri, experiment = store.normalize_uri(str(cfg.mlflow.uri)), str(cfg.mlflow.experiment)
     retry = {"retries": int(cfg.mlflow.retries), "retry_wait_s": float(cfg.mlflow.retry_wait_s)}
 
     parent_id = None
@@ -193,7 +194,7 @@ def run_job(cfg: DictConfig, *, job_dir: str | Path | None = None, progress: boo
         store.get_or_create_experiment(uri, experiment)
         parent_tags = {**tags, "rawslam.role": "config"}
         parent_id = store.get_or_create_parent(uri, experiment, chash, params, parent_tags)
-    except store.TrackingUnavailable as exc:
+    except store.RecordError as exc:
         console.print(f"[yellow]tracking server unavailable ({exc}); seeds still run and can be synced later")
 
     ctx = mp.get_context("spawn")  # a fresh interpreter per seed: no forked OpenMP/numba state
@@ -204,7 +205,7 @@ def run_job(cfg: DictConfig, *, job_dir: str | Path | None = None, progress: boo
         if bool(cfg.resume) and parent_id is not None:
             try:
                 done = store.find_finished_seed(uri, experiment, chash, seed)
-            except store.TrackingUnavailable:
+            except store.RecordError:
                 done = None
             if done:
                 console.print(f"seed {seed}: skipped, already recorded as run {done} (resume=false reruns it)")
@@ -213,7 +214,7 @@ def run_job(cfg: DictConfig, *, job_dir: str | Path | None = None, progress: boo
         sd.mkdir(parents=True, exist_ok=True)
         write_json(sd, "params.json", {**params, "seed": str(seed)})
         write_status(sd, status="running", seed=seed, config_hash=chash, experiment=experiment, mlflow_uri=uri,
-                     parent_key=chash, started=time.strftime("%Y-%m-%dT%H:%M:%S"))
+                     parent_key=chash, started=utc_now())
         proc = ctx.Process(target=_seed_main, args=(cfg_yaml, seed, str(sd), progress), name=f"seed-{seed}")
         proc.start()
         proc.join()
@@ -221,13 +222,11 @@ def run_job(cfg: DictConfig, *, job_dir: str | Path | None = None, progress: boo
         killed = proc.exitcode != 0 or status.get("status") == "running"
         if killed:  # the child never wrote its verdict: record why, so nothing is lost
             write_status(sd, status="failed", reason=_exit_reason(proc.exitcode),
-                         finished=time.strftime("%Y-%m-%dT%H:%M:%S"))
+                         finished=utc_now())
             status = read_status(sd)
         seed_tags = {**tags, "rawslam.status": status["status"]}
         if status.get("reason"):
             seed_tags["rawslam.failure_reason"] = str(status["reason"])[:4000]
-        from rawslam_exp.records.rundir import read_json
-
         absent = read_json(sd, "absent_metrics.json", {})
         if "lpips" in absent:
             seed_tags["rawslam.lpips_unavailable"] = str(absent["lpips"])[:4000]
@@ -237,14 +236,14 @@ def run_job(cfg: DictConfig, *, job_dir: str | Path | None = None, progress: boo
         try:
             run_id = store.log_seed_dir(sd, uri=log_uri, experiment=experiment, parent_run_id=parent_id,
                                         mlflow_status="KILLED" if killed else "FINISHED", **retry)
-        except store.TrackingUnavailable as exc:
+        except store.RecordError as exc:
             console.print(f"[yellow]seed {seed}: recorded in {sd} but not logged ({exc})")
         summary.append({"seed": seed, "status": status["status"], "reason": status.get("reason"), "run_id": run_id,
                         "dir": str(sd)})
     if parent_id is not None:
         try:
             store.update_parent(uri, parent_id)
-        except store.TrackingUnavailable as exc:
+        except store.RecordError as exc:
             console.print(f"[yellow]parent run not updated ({exc})")
     _print_summary(summary, job_dir)
     return summary

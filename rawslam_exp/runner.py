@@ -26,7 +26,7 @@ from backbones import BackboneStopped, SceneInfo, make_backbone
 from rawslam_exp.console import console
 from rawslam_exp.data.poses import write_tum_trajectory
 from rawslam_exp.eval.evaluate import EvalOutcome, evaluate_result, render_indices_for
-from rawslam_exp.records.rundir import write_frames, write_json, write_status
+from rawslam_exp.records.rundir import system_metrics, utc_now, write_frames, write_json, write_status
 
 #: frame at which on-demand faults fire (fault=backbone_exception | nan_map | kill), clamped to the stream
 FAULT_FRAME = 3
@@ -182,7 +182,8 @@ def run_seed(cfg: DictConfig, seed: int, seed_dir: str | Path, *, progress: bool
         scene = open_configured_scene(cfg)
         backbone = make_backbone(str(cfg.backbone.name), cfg, scene_info(scene), seed)
         warm_up_kernels(cfg)
-        early = run_frames(cfg, scene, backbone, progress=progress, label=f"seed {seed}")
+        with system_metrics(seed_dir, bool(cfg.mlflow.system_metrics)):
+            early = run_frames(cfg, scene, backbone, progress=progress, label=f"seed {seed}")
         result = backbone.result(render_indices_for(len(scene.frames), int(cfg.eval.every)))
         if early:
             result.early_stop_reason = early
@@ -204,7 +205,7 @@ def run_seed(cfg: DictConfig, seed: int, seed_dir: str | Path, *, progress: bool
     write_json(seed_dir, "metrics.json", outcome.metrics)
     write_json(seed_dir, "absent_metrics.json", outcome.reasons)
     write_status(seed_dir, status=outcome.status, reason=outcome.reason, seed=seed,
-                 finished=time.strftime("%Y-%m-%dT%H:%M:%S"))
+                 finished=utc_now())
     return SeedOutcome(seed=seed, status=outcome.status, reason=outcome.reason, metrics=outcome.metrics,
                        reasons=outcome.reasons, seed_dir=seed_dir)
 

@@ -1,0 +1,38 @@
+"""``python -m rawslam_exp.eval log`` records an outside trajectory as a seed run in the contract's form."""
+import os
+from pathlib import Path
+
+import mlflow
+import pytest
+
+from rawslam_exp.eval.__main__ import main
+
+EVO = Path(os.environ.get("RAWSLAM_TESTDATA", Path(__file__).resolve().parents[1] / ".." / "shared" / "testdata")) / "evo_tum"
+
+
+def test_eval_log_records_a_seed_run(tmp_path, capsys):
+    uri = f"sqlite:///{tmp_path}/mlflow.db"
+    est, gt = EVO / "freiburg1_xyz-rgbdslam.txt", EVO / "freiburg1_xyz-groundtruth.txt"
+    rc = main(["log", "--est", str(est), "--gt", str(gt), "--scene", "fr1_xyz", "--backbone", "rgbdslam",
+               "--dataset", "tum", "--bitdepth", "8", "--uri", uri, "--experiment", "outside", "method=rgbdslam"])
+    assert rc == 0
+    assert main(["ate", "--gt", str(gt), "--est", str(est)]) == 0
+    out = capsys.readouterr().out
+    ate = float(out.split("ate_rmse_cm: ")[-1].split()[0])
+    client = mlflow.MlflowClient(uri)
+    exp = client.get_experiment_by_name("outside")
+    runs = client.search_runs([exp.experiment_id], "tags.`rawslam.role` = 'seed'")
+    assert len(runs) == 1
+    run = runs[0]
+    assert run.data.params["backbone"] == "rgbdslam" and run.data.params["scene"] == "fr1_xyz"
+    assert run.data.params["method"] == "rgbdslam" and run.data.params["bitdepth"] == "8"
+    assert run.data.tags["rawslam.status"] == "ok"
+    assert run.data.metrics["ate_rmse_cm"] == pytest.approx(ate, rel=1e-12)
+
+
+def test_eval_log_bad_param_is_one_line(tmp_path, capsys):
+    rc = main(["log", "--est", str(tmp_path / "missing.txt"), "--scene", "s", "--backbone", "b", "--dataset", "tum",
+               "--bitdepth", "8", "--uri", f"sqlite:///{tmp_path}/m.db"])
+    assert rc == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "missing.txt" in err[0]
