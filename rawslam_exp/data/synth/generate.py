@@ -61,23 +61,25 @@ class _Renderer:
         self.depth = np.zeros((p.height, p.width), np.float64)
         self.mat = np.zeros((p.height, p.width), np.int32)
 
-    def _call(self, c2w, weight, shade):
+    def _call(self, c2w, weight, shade, geom):
         p, sc = self.p, self.sc
         render_frame(np.ascontiguousarray(c2w[:3, :3]), np.ascontiguousarray(c2w[:3, 3]), p.fx, p.fy, p.cx, p.cy,
-                     p.width, p.height, sc.lo, sc.hi, sc.face_mat, sc.decals, sc.boxes, sc.spheres, sc.materials,
+                     p.width, p.height, sc.lo, sc.hi, sc.face_mat, sc.decals,
+                     sc.boxes_in_view(c2w, p.fx, p.fy, p.width, p.height), sc.boxes, sc.spheres, sc.materials,
                      sc.points, sc.sun, sc.areas, sc.ambient, bool(p.specular), bool(p.lights_in_view),
-                     float(weight), bool(shade), self.rad, self.depth, self.mat)
+                     float(weight), bool(shade), bool(geom), self.rad, self.depth, self.mat)
 
     def geometry(self, c2w) -> tuple[np.ndarray, np.ndarray]:
         """z-depth (m) and material id at one pose."""
-        self._call(c2w, 1.0, False)
+        self._call(c2w, 1.0, False, True)
         return self.depth.copy(), self.mat.copy()
 
-    def radiance(self, poses) -> np.ndarray:
-        """Mean linear radiance over the given poses (motion-blur sub-frames)."""
+    def radiance(self, poses, geom_index: int | None = None) -> np.ndarray:
+        """Mean linear radiance over the given poses (motion-blur sub-frames); the geometry (``self.depth``,
+        ``self.mat``) of sub-frame ``geom_index`` is written on the way."""
         self.rad[:] = 0.0
-        for T in poses:
-            self._call(T, 1.0 / len(poses), True)
+        for k, T in enumerate(poses):
+            self._call(T, 1.0 / len(poses), True, k == geom_index)
         return self.rad.copy()
 
 
@@ -90,11 +92,15 @@ def blur_extent_px(T0: np.ndarray, T1: np.ndarray, fx: float, z_near: float) -> 
 
 def n_subframes(p: SynthParams, blur_px: float) -> int:
     """Sub-frames for one exposure: ``motion_blur_subframes``, or (adaptive) just enough that consecutive
-    sub-frames are ≤ ``blur_step_px`` apart in the image — short exposures need fewer."""
+    sub-frames are ≤ ``blur_step_px`` apart in the image — short exposures need fewer. Adaptive counts are
+    odd, so that the middle sub-frame is the mid-exposure (GT) pose and gives the frame's depth and labels."""
     n = int(p.motion_blur_subframes)
     if n <= 1 or not p.motion_blur_adaptive:
         return n
-    return int(min(n, max(2, math.ceil(blur_px / p.blur_step_px) + 1))) if blur_px > 0.25 else 1
+    if blur_px <= 0.25:
+        return 1
+    k = int(min(n, max(3, math.ceil(blur_px / p.blur_step_px) + 1)))
+    return k if k % 2 else (k + 1 if k + 1 <= max(n, 3) else k - 1)
 
 
 def subframe_times(t_mid: float, exposure_s: float, n: int) -> np.ndarray:
@@ -190,6 +196,7 @@ def write_scene_files(p: SynthParams, out: Path, seed: int, *, progress: bool = 
     else:
         e0 = S.converged_exposure(r.radiance([c2w[0]]), p.sensor_sensitivity, p.ae_target, lo, hi)
     exposures = [e0] * p.ae_delay_frames
+    z_near = float(np.percentile(r.geometry(c2w[0])[0], 5))
     exposure_log, nsub_log = [], []
 
     bar = _progress(progress, p.n_frames, f"synth {p.preset} {p.width}×{p.height}")
@@ -200,12 +207,17 @@ def write_scene_files(p: SynthParams, out: Path, seed: int, *, progress: bool = 
         for i, fid in enumerate(ids):
             e = exposures[i]
             t0 = time.perf_counter()
-            z, mat = r.geometry(c2w[i])
             ends = traj(np.array([times[i] - e / 2, times[i] + e / 2]))
-            blur = blur_extent_px(ends[0], ends[1], p.fx, float(np.percentile(z, 5)))
+            blur = blur_extent_px(ends[0], ends[1], p.fx, z_near)
             n = n_subframes(p, blur)
-            poses = traj(subframe_times(times[i], e, n)) if n > 1 else c2w[i:i + 1]
-            rad = r.radiance(poses)
+            if n % 2:  # the middle sub-frame is the GT pose: its geometry is the frame's depth and labels
+                poses = traj(subframe_times(times[i], e, n)) if n > 1 else c2w[i:i + 1]
+                rad = r.radiance(poses, geom_index=n // 2)
+                z, mat = r.depth.copy(), r.mat.copy()
+            else:
+                z, mat = r.geometry(c2w[i])
+                rad = r.radiance(traj(subframe_times(times[i], e, n)))
+            z_near = float(np.percentile(z, 5))  # for the next frame's blur estimate
             t_render += time.perf_counter() - t0
             signal = S.exposure_signal(rad, e, p.sensor_sensitivity)
             bayer = sensor_capture(signal, p, prnu, _rng(seed, _RNG_NOISE, i))

@@ -25,7 +25,7 @@ class Scene:
     hi: np.ndarray
     face_mat: np.ndarray  # (6,) int64: -x, +x, -y, +y, floor, ceiling
     decals: np.ndarray  # (K, 6): face, u0, u1, v0, v1, material
-    boxes: np.ndarray  # (B, 10): cx cy cz hx hy hz cos sin material casts_shadow
+    boxes: np.ndarray  # (B, 11): cx cy cz hx hy hz cos sin material casts_shadow index
     spheres: np.ndarray  # (S, 6): cx cy cz r material casts_shadow
     materials: np.ndarray  # (M, N_MAT_COLS)
     points: np.ndarray  # (P, 6): x y z I_r I_g I_b
@@ -34,6 +34,17 @@ class Scene:
     ambient: np.ndarray  # (3,)
     legend: list[dict] = field(default_factory=list)
     table_center: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    def boxes_in_view(self, c2w: np.ndarray, fx: float, fy: float, width: int, height: int) -> np.ndarray:
+        """Boxes whose bounding sphere meets the view frustum (primary rays need only these)."""
+        b = self.boxes
+        c = (b[:, :3] - c2w[:3, 3]) @ c2w[:3, :3]  # centres in camera coordinates
+        r = np.linalg.norm(b[:, 3:6], axis=1)
+        tx, ty = (width / 2 + 1) / fx, (height / 2 + 1) / fy
+        ok = (c[:, 2] > -r)
+        ok &= (np.abs(c[:, 0]) - c[:, 2] * tx) / np.hypot(1, tx) < r
+        ok &= (np.abs(c[:, 1]) - c[:, 2] * ty) / np.hypot(1, ty) < r
+        return np.ascontiguousarray(b[ok])
 
     def textured_ids(self) -> np.ndarray:
         return np.array([i for i, m in enumerate(self.legend) if m["textured"]], dtype=np.int64)
@@ -313,7 +324,9 @@ def build_scene(p: SynthParams, rng: np.random.Generator) -> Scene:
     def arr(rows, ncol):
         return np.asarray(rows, dtype=np.float64).reshape(-1, ncol)
 
-    return Scene(lo=lo, hi=hi, face_mat=face_mat, decals=arr(decals, 6), boxes=arr(boxes, 10),
+    boxes_arr = arr(boxes, 10)
+    boxes_arr = np.hstack([boxes_arr, np.arange(len(boxes_arr), dtype=np.float64)[:, None]])
+    return Scene(lo=lo, hi=hi, face_mat=face_mat, decals=arr(decals, 6), boxes=boxes_arr,
                  spheres=arr(spheres, 6), materials=np.asarray(mats.rows, dtype=np.float64), points=arr(points, 6),
                  sun=sun, areas=arr(areas, 13),
                  ambient=p.ambient * ls * np.asarray(p.ambient_rgb, dtype=np.float64),

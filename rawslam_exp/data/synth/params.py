@@ -92,7 +92,7 @@ class SynthParams:
     exposure_s: float | None = None  # fixed exposure when auto_exposure is False
     motion_blur_subframes: int = 6  # sub-frames averaged over the exposure (1 = no motion blur)
     motion_blur_adaptive: bool = True  # fewer sub-frames when the image moves less than that during the exposure
-    blur_step_px: float = 0.75  # adaptive: at most this image motion between consecutive sub-frames
+    blur_step_px: float = 1.0  # adaptive: at most this image motion between consecutive sub-frames
 
     # --- depth --------------------------------------------------------------------------------------------
     depth_noise: bool = True

@@ -32,7 +32,7 @@ EPS = 1e-6
 INV_PI = 1.0 / math.pi
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, fastmath=True, inline="always")
 def _hash2(ix, iy, seed):
     h = (ix * 374761393 + iy * 668265263 + seed * 1442695041 + 1013904223) & 0xFFFFFFFF
     h = ((h ^ (h >> 13)) * 1274126177) & 0xFFFFFFFF
@@ -40,7 +40,7 @@ def _hash2(ix, iy, seed):
     return h * (1.0 / 4294967296.0)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, fastmath=True, inline="always")
 def _vnoise(x, y, seed):
     """Value noise in [0, 1) with quintic interpolation."""
     fx0 = math.floor(x)
@@ -58,7 +58,7 @@ def _vnoise(x, y, seed):
     return (a + (b - a) * sx) + ((c + (d - c) * sx) - (a + (b - a) * sx)) * sy
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=True)
 def _fbm(u, v, wavelength, fw, seed, n_oct):
     """Band-limited fractal noise, zero mean, roughly unit-free (≈ ±0.5): octaves of halving wavelength
     fade out once the wavelength is below ~3 pixel footprints (fw, metres)."""
@@ -80,12 +80,12 @@ def _fbm(u, v, wavelength, fw, seed, n_oct):
     return s / norm * 2.2
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, fastmath=True, inline="always")
 def _clamp01(x):
     return 0.0 if x < 0.0 else (1.0 if x > 1.0 else x)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=True)
 def _texture_mix(mat, u, v, fw):
     """Texture coordinate m ∈ [0, 1] mixing albedo1 → albedo2 (log-linearly) for material row ``mat``."""
     tex = int(mat[M_TEX])
@@ -125,7 +125,7 @@ def _texture_mix(mat, u, v, fw):
     return 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=True)
 def _albedo(mat, u, v, fw):
     m = _texture_mix(mat, u, v, fw)
     r = mat[M_A1] * (mat[M_A2] / mat[M_A1]) ** m
@@ -134,7 +134,7 @@ def _albedo(mat, u, v, fw):
     return r, g, b
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=True)
 def _room_exit(ox, oy, oz, dx, dy, dz, lo, hi):
     """Distance along (unnormalised) d to the room wall the ray leaves through, and that face (0…5)."""
     t = 1e30
@@ -155,7 +155,7 @@ def _room_exit(ox, oy, oz, dx, dy, dz, lo, hi):
     return t, face
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, fastmath=True, inline="always")
 def _face_uv(face, px, py, pz):
     a = face // 2
     if a == 0:
@@ -165,7 +165,7 @@ def _face_uv(face, px, py, pz):
     return px, py
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=True)
 def _decal_at(face, u, v, decals):
     for k in range(decals.shape[0]):
         if int(decals[k, 0]) == face and decals[k, 1] <= u <= decals[k, 2] and decals[k, 3] <= v <= decals[k, 4]:
@@ -173,7 +173,7 @@ def _decal_at(face, u, v, decals):
     return -1
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, fastmath=True, inline="always")
 def _slab(lp, ld, h, tnear, tfar, ax, sg, a):
     """One slab of the box test; returns the updated (ok, tnear, tfar, ax, sg)."""
     if abs(ld) < 1e-12:
@@ -194,7 +194,7 @@ def _slab(lp, ld, h, tnear, tfar, ax, sg, a):
     return tnear <= tfar and tfar >= EPS, tnear, tfar, ax, sg
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=True)
 def _hit_box(ox, oy, oz, dx, dy, dz, bx, tmax):
     """Ray vs z-rotated box → (t, hit axis, sign, local hit x, y, z), t = -1 on a miss.
 
@@ -229,7 +229,7 @@ def _hit_box(ox, oy, oz, dx, dy, dz, bx, tmax):
     return tnear, ax, sg, lpx + tnear * ldx, lpy + tnear * ldy, pz + tnear * dz
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=True)
 def _hit_sphere(ox, oy, oz, dx, dy, dz, sp, tmax):
     px = ox - sp[0]
     py = oy - sp[1]
@@ -251,7 +251,7 @@ def _hit_sphere(ox, oy, oz, dx, dy, dz, sp, tmax):
     return t
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=True)
 def trace(ox, oy, oz, dx, dy, dz, lo, hi, face_mat, decals, boxes, spheres, materials, include_emitters):
     """Nearest hit along o + t·d → (t, material, nx, ny, nz, u, v); the normal faces the open side."""
     t, face = _room_exit(ox, oy, oz, dx, dy, dz, lo, hi)
@@ -287,13 +287,13 @@ def trace(ox, oy, oz, dx, dy, dz, lo, hi, face_mat, decals, boxes, spheres, mate
             s = boxes[i, 7]
             if ax == 0:
                 nx, ny, nz = c * sg, s * sg, 0.0
-                u, v = ly + 3.1 * i, lz
+                u, v = ly + 3.1 * boxes[i, 10], lz
             elif ax == 1:
                 nx, ny, nz = -s * sg, c * sg, 0.0
-                u, v = lx + 3.1 * i, lz
+                u, v = lx + 3.1 * boxes[i, 10], lz
             else:
                 nx, ny, nz = 0.0, 0.0, sg
-                u, v = lx + 3.1 * i, ly
+                u, v = lx + 3.1 * boxes[i, 10], ly
     for i in range(spheres.shape[0]):
         m = int(spheres[i, 4])
         if not include_emitters and int(materials[m, M_KIND]) != KIND_DIFFUSE:
@@ -311,7 +311,7 @@ def trace(ox, oy, oz, dx, dy, dz, lo, hi, face_mat, decals, boxes, spheres, mate
     return t, mat, nx, ny, nz, u, v
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=True)
 def _occluded(px, py, pz, dx, dy, dz, tmax, boxes, spheres):
     """True when a shadow-casting box or sphere lies on p + t·d for t in (eps, tmax)."""
     for i in range(boxes.shape[0]):
@@ -326,23 +326,19 @@ def _occluded(px, py, pz, dx, dy, dz, tmax, boxes, spheres):
     return False
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, fastmath=True, inline="always")
 def _edge_term(ax, ay, az, bx, by, bz, nx, ny, nz):
-    """Lambert edge term acos(â·b̂) · n·(â×b̂)/|â×b̂| for corner directions a, b (not normalised)."""
-    la = math.sqrt(ax * ax + ay * ay + az * az) + 1e-12
-    lb = math.sqrt(bx * bx + by * by + bz * bz) + 1e-12
-    dot = (ax * bx + ay * by + az * bz) / (la * lb)
-    dot = max(-1.0, min(1.0, dot))
+    """Lambert edge term θ · n·(a×b)/|a×b|, θ = angle(a, b) = atan2(|a×b|, a·b) (scale-free: no normalising)."""
     qx = ay * bz - az * by
     qy = az * bx - ax * bz
     qz = ax * by - ay * bx
     ql = math.sqrt(qx * qx + qy * qy + qz * qz)
     if ql < 1e-15:
         return 0.0
-    return math.acos(dot) * (nx * qx + ny * qy + nz * qz) / ql
+    return math.atan2(ql, ax * bx + ay * by + az * bz) * (nx * qx + ny * qy + nz * qz) / ql
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=True)
 def _polygon_irradiance(px, py, pz, nx, ny, nz, quad):
     """Lambert's exact irradiance factor of a uniform quad emitter (unoccluded), clipped to the hemisphere.
 
@@ -395,7 +391,7 @@ def _polygon_irradiance(px, py, pz, nx, ny, nz, quad):
     return abs(s) * 0.5
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=True)
 def _sun_through_window(px, py, pz, sx, sy, sz, win, lo, hi):
     """Distance scale t at which p + t·s leaves the room through the window decal ``win``, or -1."""
     t, face = _room_exit(px, py, pz, sx, sy, sz, lo, hi)
@@ -407,7 +403,7 @@ def _sun_through_window(px, py, pz, sx, sy, sz, win, lo, hi):
     return -1.0
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=True)
 def shade(ox, oy, oz, dx, dy, dz, t, mat_i, nx, ny, nz, u, v, fw, lo, hi, face_mat, decals, boxes, spheres,
           materials, points, sun, areas, ambient, specular_on):
     """Outgoing linear radiance (r, g, b) towards the camera at the hit found by :func:`trace`."""
@@ -515,14 +511,17 @@ def shade(ox, oy, oz, dx, dy, dz, t, mat_i, nx, ny, nz, u, v, fw, lo, hi, face_m
     return ar * er * INV_PI + sr, ag * eg * INV_PI + sg, ab * eb * INV_PI + sb
 
 
-@njit(cache=True, parallel=True, nogil=True)
-def render_frame(R, tvec, fx, fy, cx, cy, width, height, lo, hi, face_mat, decals, boxes, spheres, materials,
-                 points, sun, areas, ambient, specular_on, include_emitters, weight, do_shade,
+@njit(cache=True, fastmath=True, parallel=True, nogil=True)
+def render_frame(R, tvec, fx, fy, cx, cy, width, height, lo, hi, face_mat, decals, boxes_vis, boxes, spheres,
+                 materials,
+                 points, sun, areas, ambient, specular_on, include_emitters, weight, do_shade, do_geom,
                  out_rad, out_depth, out_mat):
     """Render one pinhole view (camera-to-world R, t) into the outputs.
 
-    ``out_rad`` (H, W, 3) float32 is *accumulated* with ``weight`` (motion-blur sub-frames); when not
-    ``do_shade`` only ``out_depth`` (z-depth, m) and ``out_mat`` (material id) are written.
+    ``boxes_vis``: the boxes that can be in view (primary rays); ``boxes``: all of them (shadow rays).
+
+    ``out_rad`` (H, W, 3) float32 is *accumulated* with ``weight`` (motion-blur sub-frames) when ``do_shade``;
+    ``out_depth`` (z-depth, m) and ``out_mat`` (material id) are written when ``do_geom``.
     """
     for j in prange(height):
         yc = (j - cy) / fy
@@ -533,7 +532,10 @@ def render_frame(R, tvec, fx, fy, cx, cy, width, height, lo, hi, face_mat, decal
             dy = R[1, 0] * xc + R[1, 1] * yc + R[1, 2]
             dz = R[2, 0] * xc + R[2, 1] * yc + R[2, 2]
             t, m, nx, ny, nz, u, v = trace(tvec[0], tvec[1], tvec[2], dx, dy, dz, lo, hi, face_mat, decals,
-                                           boxes, spheres, materials, include_emitters)
+                                           boxes_vis, spheres, materials, include_emitters)
+            if do_geom:
+                out_depth[j, i] = t
+                out_mat[j, i] = m
             if do_shade:
                 dl = math.sqrt(dx * dx + dy * dy + dz * dz)
                 cosv = abs(nx * dx + ny * dy + nz * dz) / dl
@@ -544,6 +546,3 @@ def render_frame(R, tvec, fx, fy, cx, cy, width, height, lo, hi, face_mat, decal
                 out_rad[j, i, 0] += np.float32(r * weight)
                 out_rad[j, i, 1] += np.float32(g * weight)
                 out_rad[j, i, 2] += np.float32(b * weight)
-            else:
-                out_depth[j, i] = t
-                out_mat[j, i] = m
