@@ -35,14 +35,15 @@ def log_seed(client: MlflowClient, exp_id: str, *, method: str, scene: str, seed
 
     client.log_batch(rid, params=[Param(k, str(v)) for k, v in p.items()],
                      metrics=[Metric(k, float(v), 0, 0) for k, v in (metrics or {}).items()])
-    for name, text in (artifacts or {}).items():
+    for name, content in (artifacts or {}).items():  # "renders/000000.png": bytes or text
         import tempfile
         from pathlib import Path
 
         with tempfile.TemporaryDirectory() as d:
-            f = Path(d) / name
-            f.write_text(text)
-            client.log_artifact(rid, str(f))
+            f = Path(d) / Path(name).name
+            f.write_bytes(content) if isinstance(content, bytes) else f.write_text(content)
+            sub = str(Path(name).parent)
+            client.log_artifact(rid, str(f), artifact_path=None if sub == "." else sub)
     client.set_terminated(rid, "FINISHED")
     return rid
 
