@@ -2,6 +2,9 @@
 # A run small enough for tests: few frames, width 80, few iterations, its own experiment.
 scene:
   max_frames: 12
+  # A 12-frame path is a few cm long: 10 % of it would fail any tracker on rounding, so smoke runs use a
+  # fixed threshold (full runs keep the paper's rule).
+  fail_ate_m: 0.05
   synth_frames: 24
   synth_width: 160
   synth_height: 90
