@@ -230,13 +230,13 @@ def ellipse_extent(p2d, opac, visible, cst, ext):
 
 @njit(inline="always", fastmath=FM, error_model="numpy")
 def _span_box(mx, my, hx, hy, x0, x1, y0, y1):
-    """Bounding box of the alpha ≥ threshold ellipse within the tile: rows [ya, yb] and 8-pixel chunks
-    [la, lb] (empty when la > lb or ya > yb).
+    """Bounding box of the alpha ≥ threshold ellipse within the tile: rows [ya, yb], columns [xa, xb]
+    (empty when ya > yb or xa > xb).
 
-    The compositing loops run over whole 8-lane chunks: a fixed trip count vectorises with no remainder
-    loop, and the exact per-pixel alpha test makes the extra lanes harmless. One box per (tile,
-    Gaussian) instead of a span per row: for few-pixel footprints the chunks are nearly the same and
-    the per-row square root and divisions cost more than the lanes they would save.
+    The compositing loops cover each row's [xa, xb] with 8-lane windows starting at xa (one window for
+    the usual few-pixel footprint): a fixed trip count of 8 vectorises with no remainder loop, lanes
+    past xb are masked, and the exact per-pixel alpha test does the rest. One box per (tile, Gaussian)
+    instead of a span per row: the per-row square root and divisions cost more than they save.
     """
     ya = max(int(math.floor(my - hy)), y0)
     yb = min(int(math.ceil(my + hy)), y1 - 1)
@@ -244,13 +244,15 @@ def _span_box(mx, my, hx, hy, x0, x1, y0, y1):
     xb = min(int(math.ceil(mx + hx)), x1 - 1)
     if xb < xa:
         return 1, 0, 1, 0
-    return ya, yb, (xa - x0) >> 3, (xb - x0) >> 3
+    return ya, yb, xa, xb
 
 
 # row offsets of the flat per-pixel state arrays; unsigned so that indexing never takes numba's
-# negative-index wraparound path (which blocks vectorisation)
-_U = np.uint64(TILE_PIX)
-_U2, _U3, _U4, _U5, _U6, _U7, _U8, _U9, _U10 = (np.uint64(k * TILE_PIX) for k in range(2, 11))
+# negative-index wraparound path (which blocks vectorisation). Rows are padded by 8 so that a window
+# starting near the end of a tile row stays inside its own state row.
+SROW = TILE_PIX + 8
+_U = np.uint64(SROW)
+_U2, _U3, _U4, _U5, _U6, _U7, _U8, _U9, _U10 = (np.uint64(k * SROW) for k in range(2, 11))
 
 
 @njit(parallel=True, cache=True, fastmath=FM, error_model="numpy")
@@ -271,12 +273,13 @@ def raster_fwd(p2d, ext, opac, colors, tile_offsets, tile_gids, width, height, c
         x1 = min(x0 + TILE, width)
         y1 = min(y0 + TILE, height)
         # all per-pixel state in one flat array, rows of 256: T, C0, C1, C2, D, done, n_contrib
-        st = np.zeros(7 * TILE_PIX, p2d.dtype)
+        st = np.zeros(7 * SROW, p2d.dtype)
         ndone = zero
-        for i in range(TILE_PIX):
+        for i in range(SROW):
             st[i] = one
+        for i in range(TILE_PIX):
             if (i % TILE) >= x1 - x0 or (i // TILE) >= y1 - y0:
-                st[5 * TILE_PIX + i] = one        # outside the image: never composited
+                st[5 * SROW + i] = one            # outside the image: never composited
                 ndone += one
         kf = zero
         for k in range(tile_offsets[t], tile_offsets[t + 1]):
@@ -288,26 +291,30 @@ def raster_fwd(p2d, ext, opac, colors, tile_offsets, tile_gids, width, height, c
             mx, my = p2d[g, 0], p2d[g, 1]
             a, b, c, z = p2d[g, 2], p2d[g, 3], p2d[g, 4], p2d[g, 5]
             c0, c1, c2 = colors[g, 0], colors[g, 1], colors[g, 2]
-            ya, yb, la, lb = _span_box(mx, my, ext[g, 0], ext[g, 1], x0, x1, y0, y1)
+            ya, yb, xa, xb = _span_box(mx, my, ext[g, 0], ext[g, 1], x0, x1, y0, y1)
+            nwin = (xb - xa + 8) >> 3
             cnt = zero
             for py in range(ya, yb + 1):
                 dy = my - coords[py]
                 cyy = c * dy * dy
-                for ch in range(la, lb + 1):
-                    base = np.uint64((py - y0) * TILE + ch * 8)
+                for ch in range(nwin):
+                    xs = xa + ch * 8
+                    base = np.uint64((py - y0) * TILE + (xs - x0))
                     # dx as a float induction variable: no array loads in the lane loop besides the
                     # state, so LLVM can prove the lanes independent and vectorise them
-                    dx = mx - coords[x0 + ch * 8] + one
+                    dx = mx - coords[xs] + one
+                    lim = xb - xs
                     for l in range(8):
                         i = base + np.uint64(l)
                         dx -= one
+                        inwin = l <= lim                    # lane pixel x <= xb
                         power = nhalf * (a * dx * dx + cyy) - b * dx * dy
                         al = min(amax, o * _exp(power, emin, one))
                         T = st[i]
                         dn = st[i + _U5]
                         ncv = st[i + _U6]
                         tT = T * (one - al)
-                        ok = (power <= zero) & (al >= thr) & (dn == zero)
+                        ok = inwin & (power <= zero) & (al >= thr) & (dn == zero)
                         stop = ok & (tT < tstop)
                         add = ok & (tT >= tstop)
                         w = al * T if add else zero
@@ -326,13 +333,13 @@ def raster_fwd(p2d, ext, opac, colors, tile_offsets, tile_gids, width, height, c
             for px in range(x0, x1):
                 i = (py - y0) * TILE + (px - x0)
                 T = st[i]
-                out_color[0, py, px] = st[TILE_PIX + i] + T * bg[0]
-                out_color[1, py, px] = st[2 * TILE_PIX + i] + T * bg[1]
-                out_color[2, py, px] = st[3 * TILE_PIX + i] + T * bg[2]
-                out_depth[py, px] = st[4 * TILE_PIX + i]
+                out_color[0, py, px] = st[SROW + i] + T * bg[0]
+                out_color[1, py, px] = st[2 * SROW + i] + T * bg[1]
+                out_color[2, py, px] = st[3 * SROW + i] + T * bg[2]
+                out_depth[py, px] = st[4 * SROW + i]
                 out_alpha[py, px] = one - T
                 out_T[py, px] = T
-                out_nc[py, px] = int(st[6 * TILE_PIX + i])
+                out_nc[py, px] = int(st[6 * SROW + i])
 
 
 @njit(parallel=True, cache=True, fastmath=FM, error_model="numpy")
@@ -357,23 +364,23 @@ def raster_bwd(p2d, ext, opac, colors, tile_offsets, tile_gids, width, height, c
         start = tile_offsets[t]
         # flat state, rows of 256: T, S_C0..2 (colour behind incl. background), S_D, gC0..2, gD,
         # gA·T_N, n_contrib (0 outside the image, so those lanes never contribute)
-        st = np.zeros(11 * TILE_PIX, p2d.dtype)
+        st = np.zeros(11 * SROW, p2d.dtype)
         maxnc = 0
         for py in range(y0, y1):
             for px in range(x0, x1):
                 i = (py - y0) * TILE + (px - x0)
                 T = out_T[py, px]
                 st[i] = T
-                st[TILE_PIX + i] = T * bg[0]
-                st[2 * TILE_PIX + i] = T * bg[1]
-                st[3 * TILE_PIX + i] = T * bg[2]
-                st[5 * TILE_PIX + i] = g_color[0, py, px]
-                st[6 * TILE_PIX + i] = g_color[1, py, px]
-                st[7 * TILE_PIX + i] = g_color[2, py, px]
-                st[8 * TILE_PIX + i] = g_depth[py, px]
-                st[9 * TILE_PIX + i] = g_alpha[py, px] * T
+                st[SROW + i] = T * bg[0]
+                st[2 * SROW + i] = T * bg[1]
+                st[3 * SROW + i] = T * bg[2]
+                st[5 * SROW + i] = g_color[0, py, px]
+                st[6 * SROW + i] = g_color[1, py, px]
+                st[7 * SROW + i] = g_color[2, py, px]
+                st[8 * SROW + i] = g_depth[py, px]
+                st[9 * SROW + i] = g_alpha[py, px] * T
                 nc = out_nc[py, px]
-                st[10 * TILE_PIX + i] = nc
+                st[10 * SROW + i] = nc
                 maxnc = max(maxnc, nc)
         kf = zero
         for j in range(maxnc):
@@ -388,7 +395,8 @@ def raster_bwd(p2d, ext, opac, colors, tile_offsets, tile_gids, width, height, c
             mx, my = p2d[g, 0], p2d[g, 1]
             a, b, c, z = p2d[g, 2], p2d[g, 3], p2d[g, 4], p2d[g, 5]
             c0, c1, c2 = colors[g, 0], colors[g, 1], colors[g, 2]
-            ya, yb, la, lb = _span_box(mx, my, ext[g, 0], ext[g, 1], x0, x1, y0, y1)
+            ya, yb, xa, xb = _span_box(mx, my, ext[g, 0], ext[g, 1], x0, x1, y0, y1)
+            nwin = (xb - xa + 8) >> 3
             s_u = zero
             s_v = zero
             s_a = zero
@@ -402,19 +410,22 @@ def raster_bwd(p2d, ext, opac, colors, tile_offsets, tile_gids, width, height, c
             for py in range(ya, yb + 1):
                 dy = my - coords[py]
                 cyy = c * dy * dy
-                for ch in range(la, lb + 1):
-                    base = np.uint64((py - y0) * TILE + ch * 8)
+                for ch in range(nwin):
+                    xs = xa + ch * 8
+                    base = np.uint64((py - y0) * TILE + (xs - x0))
                     # dx as a float induction variable: no array loads in the lane loop besides the
                     # state, so LLVM can prove the lanes independent and vectorise them
-                    dx = mx - coords[x0 + ch * 8] + one
+                    dx = mx - coords[xs] + one
+                    lim = xb - xs
                     for l in range(8):
                         i = base + np.uint64(l)
                         dx -= one
+                        inwin = l <= lim                    # lane pixel x <= xb
                         power = nhalf * (a * dx * dx + cyy) - b * dx * dy
                         G = _exp(power, emin, one)
                         ar = o * G
                         al = min(amax, ar)
-                        ok = (kf < st[i + _U10]) & (power <= zero) & (al >= thr)
+                        ok = inwin & (kf < st[i + _U10]) & (power <= zero) & (al >= thr)
                         iom = one / (one - al)
                         T0 = st[i]
                         T = T0 * iom
