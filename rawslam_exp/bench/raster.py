@@ -4,10 +4,12 @@ Times forward and forward+backward (projection included) of the PyTorch referenc
 kernel on random SLAM-like scenes (see :func:`make_scene`), side by side in one process, and one
 tracking and one mapping iteration (render + ours-HDR loss + backward + Adam) at 160×120 / 10k.
 
-Peak memory: the rise of the process's resident-set high-water mark (``VmHWM``) over its resident size
-before the case, after resetting the mark through ``/proc/self/clear_refs``; this sees numba's and
-torch's allocations alike (tracemalloc would see neither). Where the reset is not permitted the
-field is the rise of ``VmHWM`` seen by that case, 0 when the earlier peak was higher.
+Peak memory (``peak_mb``): the rise of the process's resident-set high-water mark (``VmHWM``) over its
+resident size during one forward+backward, after resetting the mark through ``/proc/self/clear_refs``;
+this sees numba's and torch's allocations alike (tracemalloc would see neither). Buffers that reuse
+memory freed by the previous call do not raise it, so for the fast kernel the field is the larger of
+that rise and the bytes of the numpy buffers one call allocates (``fast.LAST_BUFFER_BYTES``,
+forward + backward, all alive during the backward).
 """
 from __future__ import annotations
 
@@ -128,11 +130,15 @@ def time_case(impl: str, width: int, height: int, n: int, thr: float, dtype=torc
     fwd_bwd()                                  # compile / warm caches outside the memory window
     with PeakRSS() as mem:
         fwd_bwd()
+    peak = mem.mb
+    if impl == "fast":
+        from rawslam_exp.engine.render import fast
+        peak = max(peak, sum(fast.LAST_BUFFER_BYTES.values()) / 2**20)
     fwd_ms = _median_ms(fwd, reps, warmup)
     fb_ms = _median_ms(fwd_bwd, reps, warmup)
     return {"impl": impl, "dtype": str(dtype).replace("torch.", ""), "width": width, "height": height,
             "n_gaussians": n, "alpha_threshold": thr, "fwd_ms": round(fwd_ms, 3),
-            "fwd_bwd_ms": round(fb_ms, 3), "peak_mb": round(mem.mb, 2)}
+            "fwd_bwd_ms": round(fb_ms, 3), "peak_mb": round(peak, 2)}
 
 
 def slam_loop(reps: int = 10, warmup: int = 3, impl: str = "fast") -> dict:

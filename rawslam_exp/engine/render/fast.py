@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 import torch
 
@@ -19,6 +20,12 @@ from .reference import FOV_CLAMP
 __all__ = ["rasterize_fast", "RasterizeFast"]
 
 _COORDS: dict = {}
+# Tiles differ a lot in cost (depth complexity); handing them to the threads a few at a time instead of
+# in one static block per thread balances the load, also when another process takes a core for a while.
+_TILE_CHUNK = 4
+#: bytes of the numpy buffers the last call allocated ("forward", "backward"): the benchmark reports them
+#: beside the RSS high-water rise, which cannot see buffers that reuse memory freed by a previous call
+LAST_BUFFER_BYTES = {"forward": 0, "backward": 0}
 
 
 def _coords(n: int, dtype) -> np.ndarray:
@@ -74,8 +81,12 @@ class RasterizeFast(torch.autograd.Function):
         nc = np.empty((height, width), np.int32)
         ext = np.empty((n, 2), dt)
         kn.ellipse_extent(p2d, o, visible, cst, ext)
-        kn.raster_fwd(p2d, ext, o, c, tile_offsets, tile_gids, width, height, cst, coords, bg,
-                      color, depth, alpha, T, nc)
+        with numba.parallel_chunksize(_TILE_CHUNK):
+            kn.raster_fwd(p2d, ext, o, c, tile_offsets, tile_gids, width, height, cst, coords, bg,
+                          color, depth, alpha, T, nc)
+        LAST_BUFFER_BYTES["forward"] = sum(a.nbytes for a in (
+            p2d, rect, visible, ext, tile_offsets, tile_gids, g_offsets, g_pairs, color, depth, alpha, T, nc))
+        LAST_BUFFER_BYTES["backward"] = 0
         ctx.save_for_backward(means, quats, scales, w2c)
         ctx.np_state = (m, q, s, w, o, c, bg, cam, cst, p2d, ext, visible, tile_offsets, tile_gids,
                         g_offsets, g_pairs, coords, T, nc, width, height)
@@ -101,8 +112,9 @@ class RasterizeFast(torch.autograd.Function):
         gA = img(g_alpha, (height, width))
         n_pairs = tile_gids.shape[0]
         pair_grads = np.zeros((n_pairs, 10), dt)
-        kn.raster_bwd(p2d, ext, o, c, tile_offsets, tile_gids, width, height, cst, coords, bg,
-                      T, nc, gC, gD, gA, pair_grads)
+        with numba.parallel_chunksize(_TILE_CHUNK):
+            kn.raster_bwd(p2d, ext, o, c, tile_offsets, tile_gids, width, height, cst, coords, bg,
+                          T, nc, gC, gD, gA, pair_grads)
         g_g = np.empty((n, 10), dt)
         kn.reduce_pairs(pair_grads, g_offsets, g_pairs, g_g)
         g2d = np.ascontiguousarray(g_g[:, [0, 1, 2, 3, 4, 9]])
@@ -111,6 +123,8 @@ class RasterizeFast(torch.autograd.Function):
         g_scales = np.empty((n, 3), dt)
         g_pose = np.empty((n, 12), dt)
         kn.project_bwd(m, q, s, w, cam, visible, cst, g2d, g_means, g_quats, g_scales, g_pose)
+        LAST_BUFFER_BYTES["backward"] = sum(a.nbytes for a in (
+            gC, gD, gA, pair_grads, g_g, g2d, g_means, g_quats, g_scales, g_pose))
         gp = g_pose.sum(axis=0, dtype=np.float64)
         g_w2c = torch.zeros(4, 4, dtype=tdt)
         g_w2c[:3, :3] = torch.from_numpy(gp[:9].reshape(3, 3))
