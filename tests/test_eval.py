@@ -379,3 +379,16 @@ def test_lpips_not_found_or_unusable_gives_reason(tmp_path, monkeypatch):
     torch.save({"features.0.weight": torch.zeros(1)}, bad)
     net, reason = L.load_lpips(bad)
     assert net is None and "bad.pth" in reason and "missing" in reason
+
+
+def test_stationary_estimate_has_the_centroid_ate():
+    """A static estimate cannot be Umeyama-aligned; its optimum puts it at the GT centroid."""
+    from rawslam_exp.eval.trajectory import ate
+
+    gt = np.tile(np.eye(4), (4, 1, 1))
+    gt[:, :3, 3] = [[0, 0, 0], [0.04, 0, 0], [0.04, 0.04, 0], [0, 0.04, 0]]  # a 4 cm square
+    est = np.tile(np.eye(4), (4, 1, 1))
+    r = ate(gt, est)
+    assert r.rmse_cm == pytest.approx(100 * np.sqrt(0.02 ** 2 + 0.02 ** 2))  # each corner to the centre
+    # and it is never better than a moving estimate that follows the GT
+    assert ate(gt, gt).rmse_cm < r.rmse_cm

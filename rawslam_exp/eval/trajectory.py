@@ -100,6 +100,18 @@ def _ape_on(traj_ref, traj_est, align: str) -> AteResult:
                      n=int(ref.num_poses), align=align, correct_scale=scale)
 
 
+def stationary_ate(gt_c2w: np.ndarray, align: Align = "se3") -> AteResult:
+    """ATE of an estimate that never moves (``backbone=static``), where evo's Umeyama alignment is undefined
+    (rank-deficient covariance). The same objective, min over R, t (and s) of Σ|g_i − (sR·e + t)|², is then
+    minimised by putting the point at the GT centroid, so the errors are ``|g_i − mean(g)|``."""
+    g = np.asarray(gt_c2w, dtype=np.float64)[:, :3, 3]
+    e = np.linalg.norm(g - g.mean(axis=0), axis=1)
+    return AteResult(rmse_cm=100.0 * float(np.sqrt(np.mean(e ** 2))), mean_cm=100.0 * float(e.mean()),
+                     median_cm=100.0 * float(np.median(e)), std_cm=100.0 * float(e.std()),
+                     min_cm=100.0 * float(e.min()), max_cm=100.0 * float(e.max()), sse=float(np.sum(e ** 2)),
+                     n=int(len(g)), align=align, correct_scale=align == "sim3")
+
+
 def ate(gt_c2w: np.ndarray, est_c2w: np.ndarray, timestamps: np.ndarray | None = None, *,
         align: Align = "se3") -> AteResult:
     """Absolute trajectory error of the translation part (evo APE), frames already in correspondence.
@@ -119,6 +131,8 @@ def ate(gt_c2w: np.ndarray, est_c2w: np.ndarray, timestamps: np.ndarray | None =
         raise ValueError(f"ate: {len(timestamps)} timestamps for {len(gt)} poses")
     from evo.core.geometry import GeometryException
 
+    if align != "none" and len(gt) >= 2 and np.ptp(est[:, :3, 3], axis=0).max() < 1e-12:
+        return stationary_ate(gt, align)
     try:
         return _ape_on(_to_evo(gt, timestamps), _to_evo(est, timestamps), align)
     except GeometryException as exc:
