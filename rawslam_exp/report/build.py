@@ -34,6 +34,8 @@ def build_table(name: str, runs: pd.DataFrame, *, ate: str = "ate_rmse_cm", comp
         res.published = None
         if compare:
             res.notes.append(f"the paper's values are for {spec.dataset} scenes: not compared")
+    if compare and ate != "ate_rmse_cm" and res.published is not None:
+        res.notes.append(f"paper columns for {ate} show the paper's ATE RMSE (the only ATE it reports)")
     if compare:
         if res.published is None and spec.published is not None and not spec.published.is_file():
             res.notes.append(f"no published values for this table ({spec.published})")

@@ -1,7 +1,8 @@
 """``python -m rawslam_exp.report figures``: PNG figures beside the tables, under ``<out>/figures/``.
 
-- ``trajectory_<dataset>_<scene>.png``: GT and each configuration's estimate (its lowest ok seed), from the seed
-  runs' ``traj_est.txt`` / ``traj_gt.txt`` artifacts, on the two axes along which the GT moves most.
+- ``trajectory_<dataset>_<scene>.png``: GT and each configuration's estimate (its lowest ok seed, SE(3)-aligned
+  to the GT as the ATE is), from the seed runs' ``traj_est.txt`` / ``traj_gt.txt`` artifacts, on the two axes
+  along which the GT moves most.
 - ``exposure_<dataset>_<scene>.png``: the exposure-sweep grid (paper, "Exposure Variation"): an LDR and an HDR
   render (``renders/*.png`` of an 8-bit and a 16-bit run, ours preferred) scaled by ×0.5, ×1, ×4 in linear light;
   the LDR render is linearised with the extraction curve (γ 2.2) first, so its clipping stays visible.
@@ -40,6 +41,21 @@ def _download(client, run_id: str, path: str, dst: Path) -> Path | None:
         return None
 
 
+def _aligned(t_est, p_est, t_gt, p_gt) -> np.ndarray:
+    """The estimate aligned to the GT on the poses matched by nearest timestamp (unchanged if < 3 matches)."""
+    idx = np.clip(np.searchsorted(t_gt, t_est), 0, len(t_gt) - 1)
+    prev = np.clip(idx - 1, 0, len(t_gt) - 1)
+    idx = np.where(np.abs(t_gt[prev] - t_est) < np.abs(t_gt[idx] - t_est), prev, idx)
+    if len(t_est) < 3:
+        return p_est
+    mu_e, mu_r = p_est.mean(0), p_gt[idx].mean(0)
+    U, _, Vt = np.linalg.svd((p_gt[idx] - mu_r).T @ (p_est - mu_e))
+    S = np.eye(3)
+    if np.linalg.det(U) * np.linalg.det(Vt) < 0:
+        S[2, 2] = -1
+    return (p_est - mu_e) @ (U @ S @ Vt).T + mu_r
+
+
 def trajectory_figures(client, runs, out: Path) -> list[Path]:
     from rawslam_exp.data.poses import read_tum_trajectory
 
@@ -57,14 +73,16 @@ def trajectory_figures(client, runs, out: Path) -> list[Path]:
                 est, gt = _download(client, run["run_id"], "traj_est.txt", d), _download(client, run["run_id"], "traj_gt.txt", d)
                 if est is None:
                     continue
-                _, T = read_tum_trajectory(est)
+                t_est, T = read_tum_trajectory(est)
                 if not gt_done and gt is not None:
-                    _, G = read_tum_trajectory(gt)
+                    t_gt, G = read_tum_trajectory(gt)
                     xyz = G[:, :3, 3]
                     axes = tuple(int(i) for i in np.argsort(np.ptp(xyz, axis=0))[::-1][:2])
                     ax.plot(xyz[:, axes[0]], xyz[:, axes[1]], "k--", lw=1.5, label="ground truth")
                     gt_done = True
                 p = T[:, :3, 3]
+                if gt_done:
+                    p = _aligned(np.asarray(t_est), p, np.asarray(t_gt), xyz)
                 ax.plot(p[:, axes[0]], p[:, axes[1]], lw=1, label=_label(run))
         if not ax.lines:
             continue
@@ -72,7 +90,7 @@ def trajectory_figures(client, runs, out: Path) -> list[Path]:
         ax.set_xlabel(f"{names[axes[0]]} (m)")
         ax.set_ylabel(f"{names[axes[1]]} (m)")
         ax.set_aspect("equal", adjustable="datalim")
-        ax.set_title(f"{dataset}/{scene}")
+        ax.set_title(f"{dataset}/{scene} (estimates SE(3)-aligned to the GT)")
         ax.legend(fontsize=6)
         path = out / f"trajectory_{dataset}_{scene}.png"
         fig.savefig(path, bbox_inches="tight")

@@ -227,6 +227,8 @@ def caption_text(res: TableResult, compare: bool) -> str:
 
 def _md_cell(c: Cell) -> str:
     t = c.text or ("" if not c.number else MD_DASH)
+    if not c.number:
+        t = t.replace("*", "\\*")  # a literal asterisk (the ablation's), not emphasis
     if c.text and c.rank == 1:
         t = f"**{t}**"
     elif c.text and c.rank == 2:
@@ -253,7 +255,7 @@ def to_markdown(res: TableResult, compare: bool = False) -> str:
         lines.append("| " + " | ".join(_md_cell(c) for c in line) + " |")
     lines += ["", caption_text(res, compare),
               "Ranks per column within each rank group: **first**, <u>second</u>, *third*; FAIL: every seed failed; "
-              "– : no runs.", ""]
+              "–: no value (no runs, or the metric was not computed).", ""]
     return "\n".join(lines)
 
 
@@ -281,7 +283,7 @@ def to_latex(res: TableResult, compare: bool = False) -> str:
             r"\begin{tabular}{l" + "c" * (ncol - 1) + "}",
             r"\toprule"]
     if len(heads) > 1:
-        top, spans, i = heads[0], [], 0
+        top, i = heads[0], 0
         cells, rule_cols = [], []
         while i < ncol:
             c = top[i]
