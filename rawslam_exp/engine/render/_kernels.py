@@ -252,7 +252,7 @@ def _span_box(mx, my, hx, hy, x0, x1, y0, y1):
 # starting near the end of a tile row stays inside its own state row.
 SROW = TILE_PIX + 8
 _U = np.uint64(SROW)
-_U2, _U3, _U4, _U5, _U6, _U7, _U8, _U9, _U10 = (np.uint64(k * SROW) for k in range(2, 11))
+_U2, _U3, _U4, _U5, _U6 = (np.uint64(k * SROW) for k in range(2, 7))
 
 
 @njit(parallel=True, cache=True, fastmath=FM, error_model="numpy")
@@ -362,25 +362,25 @@ def raster_bwd(p2d, ext, opac, colors, tile_offsets, tile_gids, width, height, c
         x1 = min(x0 + TILE, width)
         y1 = min(y0 + TILE, height)
         start = tile_offsets[t]
-        # flat state, rows of 256: T, S_C0..2 (colour behind incl. background), S_D, gC0..2, gD,
-        # gA·T_N, n_contrib (0 outside the image, so those lanes never contribute)
-        st = np.zeros(11 * SROW, p2d.dtype)
+        # flat state, rows of SROW: T, Q, gC0..2, gD, n_contrib (0 outside the image, so those lanes
+        # never contribute). Q = gC·S_C + gD·S_D − gA·T_N folds everything behind the current Gaussian
+        # (S_C: colour behind incl. background, S_D: depth behind) into one number per pixel, since it
+        # only ever enters dL/dα through that dot product.
+        st = np.zeros(7 * SROW, p2d.dtype)
         maxnc = 0
         for py in range(y0, y1):
             for px in range(x0, x1):
                 i = (py - y0) * TILE + (px - x0)
                 T = out_T[py, px]
+                gc0, gc1, gc2 = g_color[0, py, px], g_color[1, py, px], g_color[2, py, px]
                 st[i] = T
-                st[SROW + i] = T * bg[0]
-                st[2 * SROW + i] = T * bg[1]
-                st[3 * SROW + i] = T * bg[2]
-                st[5 * SROW + i] = g_color[0, py, px]
-                st[6 * SROW + i] = g_color[1, py, px]
-                st[7 * SROW + i] = g_color[2, py, px]
-                st[8 * SROW + i] = g_depth[py, px]
-                st[9 * SROW + i] = g_alpha[py, px] * T
+                st[SROW + i] = T * (gc0 * bg[0] + gc1 * bg[1] + gc2 * bg[2]) - g_alpha[py, px] * T
+                st[2 * SROW + i] = gc0
+                st[3 * SROW + i] = gc1
+                st[4 * SROW + i] = gc2
+                st[5 * SROW + i] = g_depth[py, px]
                 nc = out_nc[py, px]
-                st[10 * SROW + i] = nc
+                st[6 * SROW + i] = nc
                 maxnc = max(maxnc, nc)
         kf = zero
         for j in range(maxnc):
@@ -425,16 +425,16 @@ def raster_bwd(p2d, ext, opac, colors, tile_offsets, tile_gids, width, height, c
                         G = _exp(power, emin, one)
                         ar = o * G
                         al = min(amax, ar)
-                        ok = inwin & (kf < st[i + _U10]) & (power <= zero) & (al >= thr)
+                        ok = inwin & (kf < st[i + _U6]) & (power <= zero) & (al >= thr)
                         iom = one / (one - al)
                         T0 = st[i]
                         T = T0 * iom
                         w = al * T
-                        sc0, sc1, sc2, sd = st[i + _U], st[i + _U2], st[i + _U3], st[i + _U4]
-                        gc0, gc1, gc2, gd = st[i + _U5], st[i + _U6], st[i + _U7], st[i + _U8]
-                        ga = (gc0 * (c0 * T - sc0 * iom) + gc1 * (c1 * T - sc1 * iom)
-                              + gc2 * (c2 * T - sc2 * iom) + gd * (z * T - sd * iom)
-                              + st[i + _U9] * iom)
+                        q = st[i + _U]
+                        gc0, gc1, gc2, gd = st[i + _U2], st[i + _U3], st[i + _U4], st[i + _U5]
+                        dotc = gc0 * c0 + gc1 * c1 + gc2 * c2 + gd * z
+                        # dL/dα = gC·(c T − S_C/(1−α)) + gD (z T − S_D/(1−α)) + gA T_N/(1−α)
+                        ga = dotc * T - q * iom
                         unc = ok & (ar <= amax)
                         gp = ga * al if unc else zero
                         s_o += ga * G if unc else zero
@@ -448,10 +448,7 @@ def raster_bwd(p2d, ext, opac, colors, tile_offsets, tile_gids, width, height, c
                         s_a += gp * (nhalf * dx * dx)
                         s_b -= gp * (dx * dy)
                         s_c += gp * (nhalf * dy * dy)
-                        st[i + _U] = sc0 + c0 * ws
-                        st[i + _U2] = sc1 + c1 * ws
-                        st[i + _U3] = sc2 + c2 * ws
-                        st[i + _U4] = sd + z * ws
+                        st[i + _U] = q + dotc * ws
                         st[i] = T if ok else T0
             pair_grads[k, 0] = s_u
             pair_grads[k, 1] = s_v
