@@ -12,7 +12,7 @@ sweeps: [ablation, smoke]
 published: published/ablation.csv
 reference: r1_base
 toggles: ["+ Weight", "+ L_SSIM", "+ L1-Reinhard", "+ log reparam."]
-toggles_tex: ["+ Weight", "+ $L_{\\text{SSIM}}$", "+ L1-Reinhard", "+ log reparam."]
+toggles_tex: ["+ Weight", "+ $L_{\\mathrm{SSIM}}$", "+ L1-Reinhard", "+ log reparam."]
 blocks:
   - {name: LDR, palette: ldr, match: {bitdepth: "8"}, columns: [ate_rmse_cm, psnr, ssim, lpips]}
   - {name: HDR, palette: hdr, match: {bitdepth: "16"}, columns: [ate_rmse_cm, psnr, ssim, lpips, psnr_mu]}
