@@ -33,12 +33,20 @@ What is simulated, each a ``SynthParams`` field (issue 9 switches them off one a
 - depth: σ = 0.006·z² (1.2 % at 2 m; ``depth_noise``), holes on windows, emitters, glass-like and very dark
   surfaces and out of range (``depth_holes``), flying pixels at depth edges (``flying_pixels``), 1 mm steps.
 
-Presets (defaults in ``params.PRESETS``; numbers measured with ``dark_decile_stats`` at 480 × 270, seeds 0–1,
-17 frames spread over the default walk): ``standard`` — panels + overcast window + strong fill, textured
-radiance span ~10², 38–42 distinct LDR green codes in the dark decile; ``sunlit_window`` — sky window and sun,
-fill 0.006; ``dark_candles`` — four candles on the table, fill 0.05; ``high_contrast`` — two bare bulbs on the
-table, fill 0.03, AE target 0.3. In the three hard presets the textured radiance spans 1.4·10⁴–1.7·10⁶ and
-the darkest decile holds 13–16 LDR green codes against 75–109 HDR values, texture/noise 1.05–1.7.
+Presets (defaults in ``params.PRESETS``; why each default is what it is: comments there). Measured with
+``dark_decile_stats`` on the full default scenes (480 × 270, 300 frames, seed 0; green channel):
+
+=============== ============ ================ =============== =============== ==================
+preset          fill light   textured span    dark-decile LDR HDR values      texture / noise
+=============== ============ ================ =============== =============== ==================
+standard        1.5 + panels 8.6·10¹          44 codes        1774            2.95
+sunlit_window   0.006        7.8·10⁵          12 codes        69 (5.8×)       1.21
+dark_candles    0.05         1.9·10⁴          13 codes        81 (6.2×)       1.07
+high_contrast   0.03         2.0·10⁴          14 codes        91 (6.5×)       1.03
+=============== ============ ================ =============== =============== ==================
+
+With a 5000 e⁻ well the window is narrow: ≤ 16 LDR codes puts the decile below ~2·10⁻³ of white (≤ 10 e⁻),
+where shot and read noise are comparable to the texture — the margins above are physics, not tuning slack.
 """
 from .generate import ensure_scene, generate_scene, scene_digest, scene_name
 from .params import PRESETS, SYNTH_VERSION, SynthParams, resolve_params
