@@ -361,3 +361,20 @@ def test_latex_compiles(main_store, smoke_store, tmp_path):
     proc = subprocess.run(["pdflatex", "-interaction=nonstopmode", "-halt-on-error", "t.tex"], cwd=tmp_path,
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stdout[-3000:]
+
+
+def test_tum_caption_names_missing_sequences_and_per_scene_paper_lines(tmp_path, template_db):
+    uri, client, exp = make_store(tmp_path, "rawslam", template_db)
+    for method, ate in (("baseline_ldr", 2.5), ("ours_ldr", 2.0)):
+        for seed in (0, 1):
+            log_seed(client, exp, method=method, scene="fr1_desk", dataset="tum", seed=seed, sweep="tum",
+                     metrics={"ate_rmse_cm": ate + 0.1 * seed})
+    res = build_table("tum", load_seed_runs(uri, "rawslam"), compare=True)
+    assert res.dataset == "tum" and res.scenes == ["fr1_desk", "fr2_xyz", "fr3_office"]
+    md = render.to_markdown(res, compare=True)
+    assert "no runs for fr2_xyz, fr3_office" in md.lower()
+    assert "| paper | 2.09 | 1.29 | 2.13 | 1.84 |" in md  # rawslam_paper.tex:402
+    assert "| Δ | +0.46 | – | – | +0.71 |" in md  # ours 2.55 on fr1_desk, mean over the one sequence run
+    df = pd.read_csv(pd.io.common.StringIO(render.to_csv(res, compare=True)))
+    mean = df[(df["method"] == "ours_ldr") & (df["scene"] == "mean")].iloc[0]
+    assert mean["ate_rmse_cm_paper"] == pytest.approx(1.64) and mean["ate_rmse_cm_delta"] == pytest.approx(2.05 - 1.64)

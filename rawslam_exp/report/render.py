@@ -250,7 +250,8 @@ def to_markdown(res: TableResult, compare: bool = False) -> str:
         head = [Cell(n) for n in names]
     lines = [f"**{res.spec.title}**", ""]
     lines.append("| " + " | ".join(c.text.replace("|", "\\|") for c in head) + " |")
-    lines.append("|" + "|".join(":---" if i == 0 else "---:" for i in range(len(head))) + "|")
+    numeric = [any(line[i].number for line in body) for i in range(len(head))]
+    lines.append("|" + "|".join("---:" if num else ":---" for num in numeric) + "|")
     for line in body:
         lines.append("| " + " | ".join(_md_cell(c) for c in line) + " |")
     lines += ["", caption_text(res, compare),
