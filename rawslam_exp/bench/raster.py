@@ -111,34 +111,53 @@ def _median_ms(fn, reps: int, warmup: int) -> float:
     return 1e3 * statistics.median(times)
 
 
-def time_case(impl: str, width: int, height: int, n: int, thr: float, dtype=torch.float32,
-              reps: int = 10, warmup: int = 2) -> dict:
-    """Median forward and forward+backward ms of one case, and its peak extra memory."""
+def _interleaved_medians_ms(fns: dict, reps: int) -> dict:
+    """Median ms of each callable, timed in alternation (a, b, a, b, …) so that a change in the machine's
+    load during the measurement affects all of them alike: the ratio is what the speed-up reports."""
+    times = {k: [] for k in fns}
+    for _ in range(reps):
+        for k, fn in fns.items():
+            t0 = time.perf_counter()
+            fn()
+            times[k].append(time.perf_counter() - t0)
+    return {k: 1e3 * statistics.median(v) for k, v in times.items()}
+
+
+def time_cases(impls, width: int, height: int, n: int, thr: float, dtype=torch.float32,
+               reps: int = 10, warmup: int = 2) -> list[dict]:
+    """Median forward and forward+backward ms of one scene for each implementation (timed side by side,
+    interleaved), and each one's peak extra memory."""
     *inputs, K = make_scene(n, width, height, dtype)
-    leaves = [t.clone().requires_grad_(True) for t in inputs]
+    fwd, fwd_bwd, peak = {}, {}, {}
+    for impl in impls:
+        leaves = [t.clone().requires_grad_(True) for t in inputs]
 
-    def fwd():
-        with torch.no_grad():
-            rasterize(*leaves, K, width, height, alpha_threshold=thr, impl=impl)
+        def f(impl=impl, leaves=leaves):
+            with torch.no_grad():
+                rasterize(*leaves, K, width, height, alpha_threshold=thr, impl=impl)
 
-    def fwd_bwd():
-        out = rasterize(*leaves, K, width, height, alpha_threshold=thr, impl=impl)
-        (out.color.sum() + out.depth.sum() + out.alpha.sum()).backward()
-        for t in leaves:
-            t.grad = None
+        def fb(impl=impl, leaves=leaves):
+            out = rasterize(*leaves, K, width, height, alpha_threshold=thr, impl=impl)
+            (out.color.sum() + out.depth.sum() + out.alpha.sum()).backward()
+            for t in leaves:
+                t.grad = None
 
-    fwd_bwd()                                  # compile / warm caches outside the memory window
-    with PeakRSS() as mem:
-        fwd_bwd()
-    peak = mem.mb
-    if impl == "fast":
-        from rawslam_exp.engine.render import fast
-        peak = max(peak, sum(fast.LAST_BUFFER_BYTES.values()) / 2**20)
-    fwd_ms = _median_ms(fwd, reps, warmup)
-    fb_ms = _median_ms(fwd_bwd, reps, warmup)
-    return {"impl": impl, "dtype": str(dtype).replace("torch.", ""), "width": width, "height": height,
-            "n_gaussians": n, "alpha_threshold": thr, "fwd_ms": round(fwd_ms, 3),
-            "fwd_bwd_ms": round(fb_ms, 3), "peak_mb": round(peak, 2)}
+        fb()                                   # compile / warm caches outside the memory window
+        with PeakRSS() as mem:
+            fb()
+        peak[impl] = mem.mb
+        if impl == "fast":
+            from rawslam_exp.engine.render import fast
+            peak[impl] = max(peak[impl], sum(fast.LAST_BUFFER_BYTES.values()) / 2**20)
+        for _ in range(warmup):
+            f()
+            fb()
+        fwd[impl], fwd_bwd[impl] = f, fb
+    fwd_ms = _interleaved_medians_ms(fwd, reps)
+    fb_ms = _interleaved_medians_ms(fwd_bwd, reps)
+    return [{"impl": impl, "dtype": str(dtype).replace("torch.", ""), "width": width, "height": height,
+             "n_gaussians": n, "alpha_threshold": thr, "fwd_ms": round(fwd_ms[impl], 3),
+             "fwd_bwd_ms": round(fb_ms[impl], 3), "peak_mb": round(peak[impl], 2)} for impl in impls]
 
 
 def slam_loop(reps: int = 10, warmup: int = 3, impl: str = "fast") -> dict:
@@ -207,12 +226,10 @@ def run(quick: bool = False, reference: bool = True, progress=None) -> dict:
     for (w, h) in sizes:
         for n in counts:
             for thr in THRESHOLDS:
-                for impl in ("reference", "fast"):
-                    if impl == "reference" and (not reference or (w, h, n) in REFERENCE_SKIP):
-                        continue
-                    r = time_case(impl, w, h, n, thr, reps=(min(reps, 3) if quick and impl == "reference"
-                                                             else reps),
-                                  warmup=1 if impl == "reference" else 2)
+                impls = ["fast"]
+                if reference and (w, h, n) not in REFERENCE_SKIP:
+                    impls.insert(0, "reference")
+                for r in time_cases(impls, w, h, n, thr, reps=reps, warmup=1 if quick else 2):
                     cases.append(r)
                     if progress:
                         progress(r)
