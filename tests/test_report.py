@@ -22,7 +22,7 @@ from rawslam_exp.report.aggregate import dense_ranks
 from rawslam_exp.report.spec import TABLES, load_spec
 from rawslam_exp.report.stats import kendall_tau, paired_bootstrap, stats_frame
 
-from report_store import log_seed, make_store
+from test_report_store import log_seed, make_store
 
 GOLDEN = Path(__file__).parent / "golden"
 SCENES = ["bottles", "boxes", "cabin"]

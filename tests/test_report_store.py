@@ -1,5 +1,5 @@
-"""Seed runs in the MLflow record contract's form, logged with ``mlflow.MlflowClient`` directly (as an outside
-script would), for the report tests."""
+"""Helpers (no tests): seed runs in the MLflow record contract's form, logged with ``mlflow.MlflowClient`` directly
+(as an outside script would), for the report tests."""
 from __future__ import annotations
 
 from mlflow import MlflowClient
