@@ -75,6 +75,10 @@ def test_faults_become_failed_records_and_the_job_goes_on(store, tmp_path):
     assert by_seed["1"].info.status == "KILLED"  # so resume reruns it
     assert by_seed["2"].data.tags["rawslam.status"] == "ok"
     assert (tmp_path / "faults" / "seed_0" / "traceback.txt").is_file()
+    from rawslam_exp.report.load import load_seed_runs
+
+    table_runs = load_seed_runs(store, "faults")  # the killed seed counts as a failure in the tables
+    assert sorted(table_runs["status"]) == ["failed", "failed", "ok"]
 
 
 def test_resume_skips_finished_seeds_and_reruns_killed_ones(store, tmp_path):

@@ -1,8 +1,8 @@
 """MLflow → pandas: the seed runs of one experiment, in the MLflow record contract's form (DESIGN.md).
 
 Only ``MlflowClient(tracking_uri)`` with an explicit URI (never the global tracking state). A seed run counts
-when ``tags.rawslam.role = 'seed'``, it is FINISHED (a RUNNING one was interrupted while being logged) and no
-later record superseded it. Params come back as strings and are kept so; booleans are compared lower case.
+when ``tags.rawslam.role = 'seed'``, it is not RUNNING (interrupted while being logged; a KILLED seed counts
+as failed until its rerun supersedes it) and no later record superseded it. Params come back as strings and are kept so; booleans are compared lower case.
 """
 from __future__ import annotations
 
@@ -12,7 +12,9 @@ import pandas as pd
 
 CONTRACT_PARAMS = ("backbone", "dataset", "scene", "bitdepth", "loss", "param", "weighting", "ssim_term", "seed",
                    "method", "config_hash")
-SEED_FILTER = "tags.`rawslam.role` = 'seed' and attributes.status = 'FINISHED'"
+# FINISHED records, and KILLED ones (a seed killed by a signal is recorded failed and KILLED so resume reruns it;
+# until then it counts as a failed run). A RUNNING record was interrupted while being logged.
+SEED_FILTER = "tags.`rawslam.role` = 'seed' and attributes.status != 'RUNNING'"
 
 
 class ReportError(RuntimeError):
