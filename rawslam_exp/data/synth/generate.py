@@ -220,9 +220,9 @@ def write_scene_files(p: SynthParams, out: Path, seed: int, *, progress: bool = 
             z_near = float(np.percentile(z, 5))  # for the next frame's blur estimate
             t_render += time.perf_counter() - t0
             signal = S.exposure_signal(rad, e, p.sensor_sensitivity)
-            bayer = sensor_capture(signal, p, prnu, _rng(seed, _RNG_NOISE, i))
-            depth = depth_sensor(z, mat, p, hole_ids, _rng(seed, _RNG_DEPTH, i))
-            futures.append(pool.submit(_write_frame, out, fid, bayer, depth, mat, signal, p, e, write_dng))
+            # sensor and depth models run in the writer threads (per-frame RNG streams keep them deterministic)
+            futures.append(pool.submit(_capture_and_write, out, fid, i, seed, z, mat, signal, p, e, prnu, hole_ids,
+                                       write_dng))
             exposure_log.append(e)
             nsub_log.append(n)
             if p.auto_exposure:
@@ -244,6 +244,13 @@ def write_scene_files(p: SynthParams, out: Path, seed: int, *, progress: bool = 
     return {"seconds": time.perf_counter() - t_start, "render_seconds": t_render,
             "mean_subframes": float(np.mean(nsub_log)), "exposure_min_s": float(min(exposure_log)),
             "exposure_max_s": float(max(exposure_log))}
+
+
+def _capture_and_write(out: Path, fid: str, i: int, seed: int, z, mat, signal, p: SynthParams, exposure_s: float,
+                       prnu, hole_ids, write_dng) -> None:
+    bayer = sensor_capture(signal, p, prnu, _rng(seed, _RNG_NOISE, i))
+    depth = depth_sensor(z, mat, p, hole_ids, _rng(seed, _RNG_DEPTH, i))
+    _write_frame(out, fid, bayer, depth, mat, signal, p, exposure_s, write_dng)
 
 
 def _write_frame(out: Path, fid: str, bayer, depth, mat, signal, p: SynthParams, exposure_s: float, write_dng):
