@@ -10,7 +10,8 @@ from rawslam_exp.eval.__main__ import main
 EVO = Path(os.environ.get("RAWSLAM_TESTDATA", Path(__file__).resolve().parents[1] / ".." / "shared" / "testdata")) / "evo_tum"
 
 
-def test_eval_log_records_a_seed_run(tmp_path, capsys):
+def test_eval_log_records_a_seed_run(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # the outside run's seed dir goes under ./outputs
     uri = f"sqlite:///{tmp_path}/mlflow.db"
     est, gt = EVO / "freiburg1_xyz-rgbdslam.txt", EVO / "freiburg1_xyz-groundtruth.txt"
     rc = main(["log", "--est", str(est), "--gt", str(gt), "--scene", "fr1_xyz", "--backbone", "rgbdslam",
