@@ -194,3 +194,28 @@ def test_reference_on_cuda_matches_fast_on_cpu():
         assert _rel(getattr(oc, key).cpu(), getattr(of, key)) <= 1e-5
     for name, a, b in zip(NAMES, gc, gf):
         assert _rel(a.cpu(), b) <= 1e-5, name
+
+
+def test_radix_argsort_is_a_stable_sort_of_float_bit_patterns():
+    import numpy as np
+
+    from rawslam_exp.engine.render._kernels import radix_argsort
+
+    rng = np.random.default_rng(0)
+    for dt, ut, passes in ((np.float32, np.uint32, 3), (np.float64, np.uint64, 6)):
+        z = rng.uniform(0.01, 50.0, 3000).astype(dt)
+        z[::7] = z[3]                                    # ties must keep index order
+        got = radix_argsort(z.view(ut).astype(np.uint64), passes)
+        assert (got == np.argsort(z, kind="stable")).all()
+
+
+def test_background_gradient_matches_reference():
+    dt = torch.float64
+    *inputs, K = make_scene(80, 37, 29, dt, seed=8)
+    grads = {}
+    for impl in ("fast", "reference"):
+        bg = torch.tensor([0.2, 0.5, 0.9], dtype=dt, requires_grad=True)
+        out = rasterize(*inputs, K, 37, 29, alpha_threshold=THR16, impl=impl, background=bg)
+        (out.color * _loss_weights(29, 37, dt)[0]).sum().backward()
+        grads[impl] = bg.grad
+    assert _rel(grads["fast"], grads["reference"]) < 1e-10

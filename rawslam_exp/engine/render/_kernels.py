@@ -162,8 +162,32 @@ def _project_one(i, ch, means, quats, scales, w2c, cam, cst, p2d, rect, visible,
 
 
 @njit(cache=True, error_model="numpy")
-def isect_tiles(p2d, rect, visible, n_tiles, tw):
-    """Depth sort (stable) and counting sort by tile.
+def radix_argsort(keys, n_passes):
+    """Stable LSD radix argsort of unsigned integer keys, 11 bits per pass (ties keep index order, as a
+    stable comparison sort would). ~8× faster than numba's mergesort argsort at 10k keys."""
+    n = keys.shape[0]
+    idx = np.arange(n)
+    tmp = np.empty(n, np.int64)
+    mask = np.uint64(2047)
+    for p in range(n_passes):
+        shift = np.uint64(11 * p)
+        cnt = np.zeros(2049, np.int64)
+        for j in range(n):
+            cnt[((keys[idx[j]] >> shift) & mask) + 1] += 1
+        for d in range(2048):
+            cnt[d + 1] += cnt[d]
+        for j in range(n):
+            d = (keys[idx[j]] >> shift) & mask
+            tmp[cnt[d]] = idx[j]
+            cnt[d] += 1
+        idx, tmp = tmp, idx
+    return idx
+
+
+@njit(cache=True, error_model="numpy")
+def isect_tiles(p2d, rect, visible, zbits, n_passes, n_tiles, tw):
+    """Depth sort (stable radix sort of the camera-z bit patterns, which order like the positive
+    floats they encode) and counting sort by tile.
 
     Returns tile_offsets (n_tiles+1), tile_gids (pairs; each tile's ids front to back), and the
     Gaussian-major map g_offsets (N+1), g_pairs (pairs) used to reduce per-pair gradients without atomics.
@@ -174,14 +198,14 @@ def isect_tiles(p2d, rect, visible, n_tiles, tw):
         if visible[i]:
             nvis += 1
     ids = np.empty(nvis, np.int64)
-    keys = np.empty(nvis, p2d.dtype)
+    keys = np.empty(nvis, np.uint64)
     k = 0
     for i in range(n):
         if visible[i]:
             ids[k] = i
-            keys[k] = p2d[i, 5]
+            keys[k] = zbits[i]
             k += 1
-    order = ids[np.argsort(keys, kind="mergesort")]
+    order = ids[radix_argsort(keys, n_passes)]
     counts = np.zeros(n_tiles + 1, np.int64)
     g_offsets = np.zeros(n + 1, np.int64)
     for i in range(n):
@@ -382,6 +406,9 @@ def raster_bwd(p2d, ext, opac, colors, tile_offsets, tile_gids, width, height, c
                 nc = out_nc[py, px]
                 st[6 * SROW + i] = nc
                 maxnc = max(maxnc, nc)
+        for k in range(start + maxnc, tile_offsets[t + 1]):
+            for j in range(10):
+                pair_grads[k, j] = zero   # behind every pixel's last contributor
         kf = zero
         for j in range(maxnc):
             kf += one
@@ -390,6 +417,8 @@ def raster_bwd(p2d, ext, opac, colors, tile_offsets, tile_gids, width, height, c
             kf -= one                     # kf = kl as a float; a pixel takes part iff kl < n_contrib
             g = tile_gids[k]
             if not (ext[g, 0] >= zero):
+                for j in range(10):
+                    pair_grads[k, j] = zero
                 continue
             o = opac[g]
             mx, my = p2d[g, 0], p2d[g, 1]
@@ -511,7 +540,8 @@ def _mTm(A, B, out):
 @njit(parallel=True, cache=True, error_model="numpy")
 def project_bwd(means, quats, scales, w2c, cam, visible, cst, g2d,
                 g_means, g_quats, g_scales, g_pose):
-    """Backward of project_fwd: (du, dv, da, db, dc, dz) per Gaussian → means, quats, scales, w2c rows.
+    """Backward of project_fwd: g2d (N, 10) per-Gaussian sums of the pair rows (du, dv, da, db, dc in
+    columns 0–4, dz in column 9) → means, quats, scales, and per-Gaussian w2c rows.
 
     g_pose (N, 12): per-Gaussian dL/dR (row-major 3×3) and dL/dt; summed by the caller.
     """
@@ -609,7 +639,7 @@ def project_bwd(means, quats, scales, w2c, cam, visible, cst, g2d,
             _mm(G2J, Sc, gJ)                             # dL/dJ = 2 G2 J Σ_c
             gx = g2d[i, 0] * fx * rz
             gy = g2d[i, 1] * fy * rz
-            gz = -(g2d[i, 0] * fx * px + g2d[i, 1] * fy * py) * rz2 + g2d[i, 5]
+            gz = -(g2d[i, 0] * fx * px + g2d[i, 1] * fy * py) * rz2 + g2d[i, 9]
             gz += two * (-fx * rz2 * gJ[0, 0] - fy * rz2 * gJ[1, 1] + two * fx * tx * rz2 * rz * gJ[0, 2]
                          + two * fy * ty * rz2 * rz * gJ[1, 2])
             gtx = -two * fx * rz2 * gJ[0, 2]

@@ -72,7 +72,10 @@ class RasterizeFast(torch.autograd.Function):
         visible = np.empty(n, np.bool_)
         kn.project_fwd(m, q, s, w, cam, width, height, cst, p2d, rect, visible)
         tw, th = math.ceil(width / kn.TILE), math.ceil(height / kn.TILE)
-        tile_offsets, tile_gids, g_offsets, g_pairs = kn.isect_tiles(p2d, rect, visible, tw * th, tw)
+        # camera z as its IEEE bit pattern: for positive floats the integer order is the float order
+        zbits = p2d[:, 5].copy().view(np.uint32 if dt == np.float32 else np.uint64).astype(np.uint64)
+        tile_offsets, tile_gids, g_offsets, g_pairs = kn.isect_tiles(
+            p2d, rect, visible, zbits, 3 if dt == np.float32 else 6, tw * th, tw)
         coords = _coords(max(width, height), dt)
         color = np.empty((3, height, width), dt)
         depth = np.empty((height, width), dt)
@@ -111,28 +114,30 @@ class RasterizeFast(torch.autograd.Function):
         gD = img(g_depth, (height, width))
         gA = img(g_alpha, (height, width))
         n_pairs = tile_gids.shape[0]
-        pair_grads = np.zeros((n_pairs, 10), dt)
+        pair_grads = np.empty((n_pairs, 10), dt)          # every row is written (zeros where unused)
         with numba.parallel_chunksize(_TILE_CHUNK):
             kn.raster_bwd(p2d, ext, o, c, tile_offsets, tile_gids, width, height, cst, coords, bg,
                           T, nc, gC, gD, gA, pair_grads)
         g_g = np.empty((n, 10), dt)
         kn.reduce_pairs(pair_grads, g_offsets, g_pairs, g_g)
-        g2d = np.ascontiguousarray(g_g[:, [0, 1, 2, 3, 4, 9]])
         g_means = np.empty((n, 3), dt)
         g_quats = np.empty((n, 4), dt)
         g_scales = np.empty((n, 3), dt)
         g_pose = np.empty((n, 12), dt)
-        kn.project_bwd(m, q, s, w, cam, visible, cst, g2d, g_means, g_quats, g_scales, g_pose)
+        kn.project_bwd(m, q, s, w, cam, visible, cst, g_g, g_means, g_quats, g_scales, g_pose)
         LAST_BUFFER_BYTES["backward"] = sum(a.nbytes for a in (
-            gC, gD, gA, pair_grads, g_g, g2d, g_means, g_quats, g_scales, g_pose))
-        gp = g_pose.sum(axis=0, dtype=np.float64)
+            gC, gD, gA, pair_grads, g_g, g_means, g_quats, g_scales, g_pose))
+        # the two reductions in torch: numpy's float64-accumulating sums were ~1 ms here
+        gp = torch.from_numpy(g_pose).sum(0, dtype=torch.float64)
         g_w2c = torch.zeros(4, 4, dtype=tdt)
-        g_w2c[:3, :3] = torch.from_numpy(gp[:9].reshape(3, 3))
-        g_w2c[:3, 3] = torch.from_numpy(gp[9:])
-        g_bg = torch.from_numpy((gC * T[None]).sum(axis=(1, 2), dtype=np.float64)).to(tdt)
+        g_w2c[:3, :3] = gp[:9].reshape(3, 3)
+        g_w2c[:3, 3] = gp[9:]
+        g_bg = None
+        if ctx.needs_input_grad[6]:
+            g_bg = (torch.from_numpy(gC) * torch.from_numpy(T)).sum((1, 2), dtype=torch.float64).to(tdt)
+        g_all = torch.from_numpy(g_g)
         return (torch.from_numpy(g_means), torch.from_numpy(g_quats), torch.from_numpy(g_scales),
-                torch.from_numpy(np.ascontiguousarray(g_g[:, 5])), torch.from_numpy(np.ascontiguousarray(g_g[:, 6:9])),
-                g_w2c, g_bg, None, None, None, None)
+                g_all[:, 5], g_all[:, 6:9], g_w2c, g_bg, None, None, None, None)
 
 
 def rasterize_fast(means, quats, scales, opacities, colors, w2c, K, width: int, height: int,
