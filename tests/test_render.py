@@ -219,3 +219,13 @@ def test_background_gradient_matches_reference():
         (out.color * _loss_weights(29, 37, dt)[0]).sum().backward()
         grads[impl] = bg.grad
     assert _rel(grads["fast"], grads["reference"]) < 1e-10
+
+
+@pytest.mark.parametrize("impl", ["fast", "reference"])
+def test_empty_map(impl):
+    *inputs, K = make_scene(5, 20, 12)
+    empty = [t[:0].clone().requires_grad_(True) for t in inputs[:5]] + [inputs[5].clone().requires_grad_(True)]
+    out = rasterize(*empty, K, 20, 12, alpha_threshold=THR8, impl=impl)
+    assert out.color.shape == (3, 12, 20) and out.alpha.abs().max() == 0 and out.n_rendered == 0
+    (out.color.sum() + out.depth.sum()).backward()
+    assert empty[0].grad is None or empty[0].grad.shape == (0, 3)

@@ -186,4 +186,10 @@ def rasterize_reference(means, quats, scales, opacities, colors, w2c, K, width: 
     tile_ids = isect_tiles(means2d, radius, depths, visible, width, height)
     color, depth, alpha = rasterize_to_pixels(means2d, conics, colors, opacities, depths, tile_ids,
                                               width, height, alpha_threshold, background)
+    if not color.requires_grad and torch.is_grad_enabled():
+        # nothing visible: keep the outputs in the graph (zero gradients, as the fast path gives)
+        # instead of making backward() raise
+        tie = sum((t.sum() * 0 for t in (means, quats, scales, opacities, colors, w2c) if t.requires_grad),
+                  torch.zeros((), dtype=color.dtype, device=color.device))
+        color, depth, alpha = color + tie, depth + tie, alpha + tie
     return color, depth, alpha, visible
