@@ -343,6 +343,14 @@ class MonoGSBackbone(Backbone):
         return stats
 
     # --------------------------------------------------------------------------------------------- public
+    def track_from(self, frame: Frame, w2c_init: torch.Tensor) -> tuple[np.ndarray, dict]:
+        """Track ``frame`` against the current map from an arbitrary start (diagnostics: the tracking basin).
+        The map and the keyframes are left as they are; returns the camera-to-world result and the stats."""
+        view = self._view(frame, w2c_init.to(self.device, self.dtype))
+        stats = self._track(view)
+        stats.pop("visible", None)
+        return np.linalg.inv(view.w2c.detach().cpu().double().numpy()), stats
+
     def process(self, frame: Frame) -> dict[str, Any]:
         t_start = time.perf_counter()
         gt_w2c = c2w_to_w2c(frame.pose_c2w.to(self.device, self.dtype))

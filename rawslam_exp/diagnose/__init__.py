@@ -1,0 +1,1 @@
+"""Mechanism diagnostics (issue: synthetic calibration and diagnostics). ``python -m rawslam_exp.diagnose``."""
