@@ -197,6 +197,8 @@ def run_job(cfg: DictConfig, *, job_dir: str | Path | None = None, progress: boo
     except store.RecordError as exc:
         console.print(f"[yellow]tracking server unavailable ({exc}); seeds still run and can be synced later")
 
+    if mp.get_start_method(allow_none=True) not in (None, *mp.get_all_start_methods()):
+        mp.set_start_method("spawn", force=True)  # a joblib (loky) worker's "loky" is unknown to a spawned child
     ctx = mp.get_context("spawn")  # a fresh interpreter per seed: no forked OpenMP/numba state
     cfg_yaml = OmegaConf.to_yaml(cfg, resolve=True)
     summary = []
