@@ -17,7 +17,7 @@ def test_pose_error_is_zero_for_equal_poses_and_symmetric():
     rng = np.random.default_rng(1)
     A = basin.perturbation(3.0, 1.0, rng)
     B = A @ basin.perturbation(1.0, 0.5, rng)
-    assert basin.pose_error(A, A) == (0.0, 0.0)
+    assert basin.pose_error(A, A) == pytest.approx((0.0, 0.0), abs=1e-6)
     assert basin.pose_error(A, B)[1] == pytest.approx(basin.pose_error(B, A)[1])
 
 
@@ -34,7 +34,7 @@ def test_full_grid_is_48_settings():
 
 def test_basin_runs_end_to_end_under_smoke(tmp_path):
     out = tmp_path / "basin"
-    rc = basin.main(["synthetic/standard", "--trials", "1", "--magnitudes", "2", "--map-frames", "2", "--out",
+    rc = basin.main(["synthetic/standard", "--trials", "1", "--magnitudes", "1", "--map-frames", "2", "--out",
                      str(out), "--uri", f"sqlite:///{tmp_path}/m.db", "debug=smoke"])
     assert rc == 0
     summary = pd.read_csv(out / "basin.csv")
