@@ -24,8 +24,8 @@ REGISTRY: dict[str, str] = {
     "monogs": "backbones.monogs:MonoGSBackbone",
     "static": "backbones.static:StaticBackbone",
     # named by the paper's tables, not built yet: their runs fail with "not implemented"
-    "splatam": "backbones.placeholder:NotImplementedBackbone",
-    "gaussian_slam": "backbones.placeholder:NotImplementedBackbone",
+    "splatam": "backbones.splatam:SplaTAMBackbone",
+    "gaussian_slam": "backbones.gaussian_slam:GaussianSLAMBackbone",
     "orbslam2": "backbones.placeholder:NotImplementedBackbone",
     "droid_w": "backbones.placeholder:NotImplementedBackbone",
 }
