@@ -23,11 +23,12 @@ from rawslam_exp.data.frame import Frame
 REGISTRY: dict[str, str] = {
     "monogs": "backbones.monogs:MonoGSBackbone",
     "static": "backbones.static:StaticBackbone",
+    "orbslam2": "backbones.orbslam2:OrbSlam2Backbone",
+    "external": "backbones.external:ExternalBackbone",
+    "droid_w": "backbones.external:ExternalBackbone",  # the external adapter, recorded as droid_w
     # named by the paper's tables, not built yet: their runs fail with "not implemented"
     "splatam": "backbones.splatam:SplaTAMBackbone",
     "gaussian_slam": "backbones.gaussian_slam:GaussianSLAMBackbone",
-    "orbslam2": "backbones.placeholder:NotImplementedBackbone",
-    "droid_w": "backbones.placeholder:NotImplementedBackbone",
 }
 
 

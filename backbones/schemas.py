@@ -186,3 +186,84 @@ class GaussianSLAMConfig:
 #: schema name in the ``backbone`` group → dataclass
 SCHEMAS = {"monogs_schema": MonoGSConfig, "static_schema": StaticConfig, "placeholder_schema": PlaceholderConfig,
            "splatam_schema": SplaTAMConfig, "gaussian_slam_schema": GaussianSLAMConfig}
+
+
+@dataclass
+class OrbSlam2Orb:
+    ref_width: int = 640  # the width ORB-SLAM2's TUM settings are for; counts and patch scale from it
+    n_features: int = 1000  # ORB-SLAM2 TUM ORBextractor.nFeatures at ref_width (scaled by width)
+    min_features: int = 150
+    min_features_retry: int = 100  # fewer keypoints → detect again with min_fast_threshold
+    scale_factor: float = 1.2
+    n_levels: int = 3
+    min_patch_size: int = 15
+    ini_fast_threshold: int = 20
+    min_fast_threshold: int = 7
+
+
+@dataclass
+class OrbSlam2Keyframes:
+    ratio: float = 0.75
+    min_interval: int = 1
+    max_interval: int = 30
+
+
+@dataclass
+class OrbSlam2LocalBA:
+    window: int = 5
+    iters: int = 20
+    huber_px: float = 2.0
+
+
+@dataclass
+class OrbSlam2Config:
+    name: str = "orbslam2"
+    white_level: float = 1.0
+    max_depth_m: float = 4.0
+    depth_edge_rel: float = 0.1
+    stereo_baseline_m: float = 0.08
+    local_keyframes: int = 5
+    search_radius_px: float = 12.0
+    refine_radius_px: float = 3.0
+    max_descriptor_distance: int = 64
+    ratio_test: float = 0.8
+    ransac_iters: int = 100
+    ransac_px: float = 2.0
+    min_inliers: int = 12
+    max_lost_frames: int = 30
+    orb: OrbSlam2Orb = field(default_factory=OrbSlam2Orb)
+    keyframes: OrbSlam2Keyframes = field(default_factory=OrbSlam2Keyframes)
+    local_ba: OrbSlam2LocalBA = field(default_factory=OrbSlam2LocalBA)
+
+
+SCHEMAS["orbslam2_schema"] = OrbSlam2Config
+
+
+from typing import Dict, Optional  # noqa: E402  (appended with the external adapter's schema)
+
+
+@dataclass
+class ExternalConfig:
+    name: str = "external"  # the recorded system name (droid_w, …), not the adapter's
+    command: str = ""  # template; placeholders in backbones/external.py
+    script: Optional[str] = None  # {script}
+    checkout: Optional[str] = None  # {checkout}; also the command's working directory
+    requires_checkout: bool = False
+    python: Optional[str] = None  # {python}; None: this interpreter
+    vars: Dict[str, str] = field(default_factory=dict)  # extra placeholders
+    env: Dict[str, str] = field(default_factory=dict)  # extra environment variables of the subprocess
+    scene_dir: Optional[str] = None  # None: the folder of cfg.scene
+    stream: Optional[str] = None  # None: rgb (TUM) | hdr (16-bit) | ldr (8-bit)
+    out_dir: Optional[str] = None  # None: a temporary folder
+    keep_out_dir: bool = False
+    timeout_s: float = 3600.0
+    trajectory: str = "traj_est.txt"
+    keyframes: Optional[str] = "keyframes.txt"
+    render_color: Optional[str] = "renders/{frame_id}.png"
+    render_depth: Optional[str] = "renders/{frame_id}_depth.png"
+    render_depth_scale: float = 5000.0
+    match_tolerance_s: float = 0.02
+    anchor_first: bool = True
+
+
+SCHEMAS["external_schema"] = ExternalConfig
