@@ -167,7 +167,7 @@ def run_job(cfg: DictConfig, *, job_dir: str | Path | None = None, progress: boo
     """Run every seed of one configuration; returns one summary dict per seed."""
     from rawslam_exp.records import mlflow_store as store
     from rawslam_exp.records.hashing import code_version, config_hash
-    from rawslam_exp.records.rundir import read_json, read_status, seed_dir, utc_now, write_json, write_status
+    from rawslam_exp.records.rundir import read_json, read_status, utc_now, write_json, write_status
     from rawslam_exp.runner import open_configured_scene
 
     validate_config(cfg)
@@ -203,7 +203,7 @@ def run_job(cfg: DictConfig, *, job_dir: str | Path | None = None, progress: boo
     cfg_yaml = OmegaConf.to_yaml(cfg, resolve=True)
     summary = []
     for seed in [int(s) for s in cfg.seeds]:
-        sd = seed_dir(job_dir, seed)
+        sd = job_dir / f"seed_{seed}"  # made below only if the seed runs: a skipped seed leaves no empty dir
         if bool(cfg.resume) and parent_id is not None:
             try:
                 done = store.find_finished_seed(uri, experiment, chash, seed)
