@@ -370,7 +370,8 @@ class OrbSlam2Backbone(Backbone):
         free = [kf for kf in window[1:] if kf.kf_id != 0]
         if not free:
             return
-        kf_by_id = {kf.kf_id: kf for kf in window}
+        # every keyframe observing a window point constrains it; those outside the window stay fixed
+        kf_by_id = {kf.kf_id: kf for kf in self.keyframes}
         pids = sorted({int(p) for kf in window for p in kf.point_ids if p >= 0})
         obs_kf, obs_pt, obs_uv, obs_d = [], [], [], []
         pcol = {p: i for i, p in enumerate(pids)}
@@ -392,7 +393,7 @@ class OrbSlam2Backbone(Backbone):
             rvec, tvec = pose_to_rt(np.linalg.inv(kf.c2w))
             x0[6 * free_col[kf.kf_id]: 6 * free_col[kf.kf_id] + 6] = np.r_[rvec.ravel(), tvec.ravel()]
         x0[n_pose:] = np.asarray([self.points.xyz[p] for p in pids]).ravel()
-        fixed_w2c = {kf.kf_id: np.linalg.inv(kf.c2w) for kf in window if kf.kf_id not in free_col}
+        fixed_w2c = {k: np.linalg.inv(kf_by_id[k].c2w) for k in set(obs_kf) if k not in free_col}
         obs_kf = np.asarray(obs_kf)
         obs_pt = np.asarray(obs_pt)
         obs_uv = np.asarray(obs_uv)
