@@ -121,6 +121,8 @@ def test_sweep_finishes_with_one_seed_dir_per_case_and_nothing_lost(fault_sweep)
     assert all(rundir.read_status(d[0])["status"] in ("ok", "failed") for d in dirs.values())  # none "running"
     # all but the server_down seed logged during the sweep; after sync, every case has its record
     assert sorted(r["seed"] for r in fault_sweep["after_sweep"]) == [0, 1, 2, 4]
+    ok = json.loads((dirs[0][0] / "metrics.json").read_text())
+    assert ok["torch_threads"] == 1  # the preset's env_set reached the seed process
     assert fault_sweep["sync_rc"] == 0, fault_sweep["sync_out"]
     assert sorted(r["seed"] for r in fault_sweep["after_sync"]) == [0, 1, 2, 3, 4]
 
@@ -206,3 +208,49 @@ def test_submitit_local_multirun_against_a_real_mlflow_server(tmp_path, mlflow_s
     assert len(list((tmp_path / "multirun").glob("*/seed_*/status.json"))) == 4
     assert list((tmp_path / "multirun" / ".submitit").iterdir())  # the jobs really went through submitit
     assert not (tmp_path / "mlflow.db").exists()  # nothing fell back to a local store
+
+
+# --- default suite: the presets compose as documented, and a job runs inside a joblib (loky) worker ------
+
+def test_launcher_presets_compose(monkeypatch):
+    from rawslam_exp.config import compose
+
+    monkeypatch.delenv("SLURM_CPUS_PER_TASK", raising=False)
+    joblib = compose(["hydra/launcher=rawslam_joblib"], return_hydra_config=True).hydra
+    assert joblib.launcher._target_.endswith("JoblibLauncher") and joblib.launcher.n_jobs == -1
+    threads = {k: joblib.job.env_set[k] for k in ("OMP_NUM_THREADS", "NUMBA_NUM_THREADS", "MKL_NUM_THREADS")}
+    assert threads == dict.fromkeys(threads, "1")
+    wider = compose(["hydra/launcher=rawslam_joblib", "hydra.job.env_set.RAWSLAM_THREADS=4"],
+                    return_hydra_config=True).hydra.job.env_set
+    assert (wider.OMP_NUM_THREADS, wider.NUMBA_NUM_THREADS) == ("4", "4")  # one knob sets every library
+
+    local = compose(["hydra/launcher=rawslam_submitit_local"], return_hydra_config=True).hydra
+    assert local.launcher._target_.endswith("LocalLauncher") and local.launcher.timeout_min > 60
+    assert local.job.env_set.NUMBA_NUM_THREADS == "1"
+
+    slurm = compose(["hydra/launcher=rawslam_submitit_slurm"], return_hydra_config=True).hydra
+    la = slurm.launcher
+    assert la._target_.endswith("SlurmLauncher")
+    assert la.timeout_min >= 12 * 60 and la.gpus_per_node == 1 and la.cpus_per_task >= 1
+    assert la.array_parallelism >= 1 and la.max_num_timeout >= 1 and la.signal_delay_s > 0
+    assert la.additional_parameters.requeue is True
+    assert slurm.job.env_set.OMP_NUM_THREADS == str(la.cpus_per_task)  # threads = allocated CPUs
+    monkeypatch.setenv("SLURM_CPUS_PER_TASK", "6")  # what SLURM exports on the node
+    assert compose(["hydra/launcher=rawslam_submitit_slurm"],
+                   return_hydra_config=True).hydra.job.env_set.NUMBA_NUM_THREADS == "6"
+
+
+def test_a_job_inside_a_loky_worker_runs_its_seed(tmp_path):
+    """joblib's workers report the start method "loky", which a spawned seed process cannot set up: the job
+    must spawn its seeds anyway (before the fix every seed under joblib failed with exit code 1)."""
+    from joblib import Parallel, delayed
+
+    from rawslam_exp.app import run_job
+    from rawslam_exp.config import compose
+
+    cfg = compose(["debug=smoke", "backbone=static", "seeds=[0]", f"mlflow.uri=sqlite:///{tmp_path / 'm.db'}",
+                   "mlflow.retries=1", "mlflow.retry_wait_s=0.2"])
+    [summary] = Parallel(n_jobs=2, backend="loky")(
+        delayed(run_job)(cfg, job_dir=tmp_path / "job", progress=False) for _ in range(1))
+    assert [(s["seed"], s["status"]) for s in summary] == [(0, "ok")], summary
+    assert summary[0]["run_id"]

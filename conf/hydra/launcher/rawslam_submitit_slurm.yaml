@@ -28,7 +28,7 @@ launcher:
 job:
   env_set:
     # One thread per allocated CPU: SLURM_CPUS_PER_TASK is set on the node; the fallback is cpus_per_task.
-    RAWSLAM_THREADS: ${oc.env:SLURM_CPUS_PER_TASK,${hydra:launcher.cpus_per_task}}
+    RAWSLAM_THREADS: ${oc.env:SLURM_CPUS_PER_TASK,${...launcher.cpus_per_task}}
     OMP_NUM_THREADS: ${.RAWSLAM_THREADS}
     MKL_NUM_THREADS: ${.RAWSLAM_THREADS}
     NUMBA_NUM_THREADS: ${.RAWSLAM_THREADS}
