@@ -453,15 +453,19 @@ class OrbSlam2Backbone(Backbone):
                "relocalised": 0, "lost": 0}
         mapping = 0.0
         if not self.keyframes:
-            # Frame 0 is the world anchor (its GT pose, as the other backbones); it needs depth to map.
-            c2w = frame.pose_c2w.detach().cpu().numpy().astype(np.float64)
+            # Frame 0 is the world anchor (its GT pose, as the other backbones; never GT beyond it). A first
+            # frame without depth cannot map: the next frame with depth starts the map at that same pose.
+            if self._last_c2w is None:
+                self._last_c2w = frame.pose_c2w.detach().cpu().numpy().astype(np.float64)
+            c2w = self._last_c2w
             if int((f.depth > 0).sum()) < int(self.b.min_inliers):
                 self._lost += 1
-                self._last_c2w = c2w
                 self._rel.append((-1, c2w))
-                return self._finish(frame, row, t0, 0.0, lost=True)
+                self._finish(frame, row, t0, 0.0, lost=True)
+                self._stop_if_lost_too_long()
+                return row
             self.add_keyframe(frame.index, f, c2w, np.zeros(0, int), np.zeros(0, int))
-            self._last_c2w = c2w
+            self._lost = 0
             self._rel.append((0, np.eye(4)))
             row.update(keyframe=1, n_inliers=self.ref_kf_points)
             return self._finish(frame, row, t0, 0.0)
@@ -480,13 +484,10 @@ class OrbSlam2Backbone(Backbone):
             self._lost += 1
             self._velocity = np.eye(4)
             self._since_kf += 1
-            if self._lost >= int(self.b.max_lost_frames):
-                self._rel.append(self._relative(self._last_c2w))
-                self._finish(frame, row, t0, 0.0, lost=True)
-                raise BackboneStopped(f"orbslam2: tracking lost for {self._lost} frames in a row "
-                                      f"(backbone.max_lost_frames={int(self.b.max_lost_frames)})")
             self._rel.append(self._relative(self._last_c2w))
-            return self._finish(frame, row, t0, 0.0, lost=True)
+            self._finish(frame, row, t0, 0.0, lost=True)
+            self._stop_if_lost_too_long()
+            return row
 
         row["n_inliers"] = int(len(ip))
         if not row["relocalised"]:
@@ -506,6 +507,12 @@ class OrbSlam2Backbone(Backbone):
         self._last_c2w = c2w
         self._rel.append(self._relative(c2w))
         return self._finish(frame, row, t0, mapping)
+
+    def _stop_if_lost_too_long(self) -> None:
+        # the frame is recorded (at the last pose) before the run ends
+        if self._lost >= int(self.b.max_lost_frames):
+            raise BackboneStopped(f"orbslam2: tracking lost for {self._lost} frames in a row "
+                                  f"(backbone.max_lost_frames={int(self.b.max_lost_frames)})")
 
     def _relative(self, c2w: np.ndarray) -> tuple[int, np.ndarray]:
         ref = self.ref_kf

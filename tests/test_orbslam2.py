@@ -136,3 +136,17 @@ def test_smoke_run_on_tum_has_finite_poses_and_no_rendering_metrics(tmp_path):
     assert out.reasons["psnr"] == "backbone renders no map"
     est = np.loadtxt(tmp_path / "seed_0" / "traj_est.txt")
     assert est.shape == (12, 8) and np.isfinite(est).all()
+
+
+def test_black_start_waits_at_the_first_pose_and_then_maps():
+    f1, f2 = two_frames()
+    black = make_frame(0, np.zeros((H, W), np.uint8), np.zeros((H, W), np.float32), np.eye(4))
+    bb = backbone(["backbone.max_lost_frames=3"])
+    rows = [bb.process(f) for f in (black, f1, f2)]
+    assert [r["lost"] for r in rows] == [1, 0, 0] and rows[1]["keyframe"] == 1
+    est = bb.result().est_c2w
+    np.testing.assert_allclose(est[:2], np.repeat(np.eye(4)[None], 2, axis=0))
+    with pytest.raises(BackboneStopped):  # a stream that never shows anything ends after max_lost_frames
+        bb2 = backbone(["backbone.max_lost_frames=2"])
+        for _ in range(3):
+            bb2.process(black)

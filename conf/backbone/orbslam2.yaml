@@ -31,7 +31,7 @@ orb:
   ini_fast_threshold: 20    # ORB-SLAM2 iniThFAST
   min_fast_threshold: 7     # ORB-SLAM2 minThFAST
 keyframes:
-  ratio: 0.75               # ORB-SLAM2 RGB-D thRefRatio: KF when inliers on the ref KF's points < ratio x its points
+  ratio: 0.75               # ORB-SLAM2 RGB-D thRefRatio: KF when inliers on the ref KF's points < ratio x its points seen by >= 2 KFs
   min_interval: 1
   max_interval: 30          # ORB-SLAM2 mMaxFrames = fps
 local_ba:
