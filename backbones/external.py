@@ -30,8 +30,9 @@ Read back from ``out_dir`` (``backbone.out_dir``, or a fresh temporary folder, r
   (``ate_rmse_kf_cm`` absent, with the reason).
 - renders (optional): ``backbone.render_color`` / ``backbone.render_depth`` templates with ``{frame_id}``,
   colour PNG 8- or 16-bit (normalised by its dtype's maximum, so linear when the system renders linear),
-  depth PNG uint16 / ``backbone.render_depth_scale`` metres, both resized to the stream's grid. Evaluation
-  scores colour and depth together, so a frame counts only when both files exist.
+  depth PNG uint16 / ``backbone.render_depth_scale`` metres (default: the scene's own depth scale), both
+  downsampled to the stream's grid as the loader does. Evaluation scores colour and depth together, so a
+  frame counts only when both files exist.
 
 A non-zero exit, a timeout (``backbone.timeout_s``; the process group is killed) or a missing trajectory
 raise :class:`ExternalSystemError` naming the command, exit code and the tail of stderr; the runner records
@@ -99,10 +100,11 @@ def read_render(color_path: Path, depth_path: Path, width: int, height: int, dep
     if depth is None or depth.ndim != 2:
         raise ExternalSystemError(f"external render depth {depth_path}: expected a single-channel PNG")
     depth = depth.astype(np.float32) / float(depth_scale)
-    if rgb.shape[:2] != (height, width):
-        rgb = cv2.resize(rgb, (width, height), interpolation=cv2.INTER_AREA)
-    if depth.shape != (height, width):
-        depth = cv2.resize(depth, (width, height), interpolation=cv2.INTER_NEAREST)  # never blend depths
+    # the loader's own downsampling, so a render at the input resolution is compared like for like
+    from rawslam_exp.data.scene import resize_depth, resize_image
+
+    rgb = resize_image(rgb, width, height)
+    depth = resize_depth(depth, width, height)
     return {"color": np.ascontiguousarray(rgb.transpose(2, 0, 1)), "depth": depth}
 
 
@@ -154,6 +156,17 @@ class ExternalBackbone(Backbone):
         from rawslam_exp.data.scene import open_source  # read-only: resolves the folder as the loader does
 
         return Path(open_source(self.cfg.scene).path).resolve()
+
+    def depth_scale(self) -> float:
+        """Render depth PNG units per metre: ``backbone.render_depth_scale``, else the scene's own (a system
+        that writes depth like its input is read correctly): RawSLAM ``my_dataset.yaml``, TUM 5000."""
+        if self.b.render_depth_scale is not None:
+            return float(self.b.render_depth_scale)
+        from rawslam_exp.data.rawslam import read_dataset_yaml
+        from rawslam_exp.data.tum import DEPTH_FACTOR
+
+        meta = self.scene_dir() / "my_dataset.yaml"
+        return float(read_dataset_yaml(meta)["depth_scale"]) if meta.is_file() else DEPTH_FACTOR
 
     def stream(self) -> str:
         if self.b.stream:
@@ -314,6 +327,7 @@ class ExternalBackbone(Backbone):
         have = set(indices)
         pos = {idx: k for k, idx in enumerate(self._indices)}
         out = {}
+        scale = self.depth_scale()
         for i in wanted:
             if i not in have or i not in pos:
                 continue
@@ -322,5 +336,5 @@ class ExternalBackbone(Backbone):
             dp = out_dir / str(self.b.render_depth).format(frame_id=fid)
             if cp.is_file() and dp.is_file():
                 out[int(i)] = read_render(cp, dp, int(self.scene_info.width), int(self.scene_info.height),
-                                          float(self.b.render_depth_scale))
+                                          scale)
         return out

@@ -261,7 +261,7 @@ class ExternalConfig:
     keyframes: Optional[str] = "keyframes.txt"
     render_color: Optional[str] = "renders/{frame_id}.png"
     render_depth: Optional[str] = "renders/{frame_id}_depth.png"
-    render_depth_scale: float = 5000.0
+    render_depth_scale: Optional[float] = None  # None: the scene's own depth scale
     match_tolerance_s: float = 0.02
     anchor_first: bool = True
 

@@ -110,3 +110,20 @@ def test_droid_w_without_checkout_says_how_to_configure(scene, tmp_path):
     out = run_seed(compose(["scene=tum/fr1_rpy_test", "bitdepth=8", "debug=smoke", "backbone=droid_w"]), 0,
                    tmp_path / "seed_0", progress=False)
     assert out.status == "failed" and "backbone.checkout" in out.reason
+
+
+def test_rawslam_format_16bit_renders_read_back_linear_with_the_scene_depth_scale():
+    # the fake copies the scene's hdr/ and depth/ PNGs as its renders: they must come back as the stream's frames
+    cfg = compose(["scene=synthetic/standard", "debug=smoke", "bitdepth=16", "scene.max_frames=4", "backbone=external",
+                   f"backbone.script={FAKE}"])
+    OmegaConf.update(cfg, "backbone.command", f"{CMD} --renders 4")
+    scene = open_configured_scene(cfg)
+    bb = make_backbone("external", cfg, scene_info(scene), 0)
+    assert bb.stream() == "hdr"
+    for f in scene.frames:
+        bb.process(f)
+    res = bb.result([1, 3])
+    np.testing.assert_allclose(res.est_c2w, scene.gt_c2w, atol=1e-6)
+    for i in (1, 3):
+        np.testing.assert_allclose(res.renders[i]["color"], scene.frames[i].image.numpy(), atol=1e-6)
+        np.testing.assert_allclose(res.renders[i]["depth"], scene.frames[i].depth.numpy(), atol=1e-6)

@@ -16,6 +16,6 @@ trajectory: traj_est.txt
 keyframes: keyframes.txt
 render_color: renders/{frame_id}.png
 render_depth: renders/{frame_id}_depth.png
-render_depth_scale: 5000.0
+render_depth_scale: null    # depth PNG units per metre; null: the scene's own (TUM 5000, RawSLAM my_dataset.yaml)
 match_tolerance_s: 0.02
 anchor_first: true

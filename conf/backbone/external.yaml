@@ -14,8 +14,8 @@ script: null
 checkout: null              # working directory of the command, when set
 requires_checkout: false
 python: null                # null: this interpreter
-vars: {}
-env: {}
+vars: {}                    # extra placeholders: +backbone.vars.NAME=value (new keys need the +)
+env: {}                     # extra environment of the subprocess: +backbone.env.NAME=value
 scene_dir: null             # null: the folder of cfg.scene (as the loader resolves it)
 stream: null                # null: rgb for TUM, hdr for 16-bit, ldr for 8-bit
 out_dir: null               # null: a temporary folder, removed after a success (kept after a failure)
@@ -25,6 +25,6 @@ trajectory: traj_est.txt    # in out_dir, TUM format, camera-to-world, seconds o
 keyframes: keyframes.txt    # optional, one timestamp per line; absent: no keyframes
 render_color: renders/{frame_id}.png        # optional 8/16-bit PNG, normalised by its dtype's maximum
 render_depth: renders/{frame_id}_depth.png  # uint16 PNG / render_depth_scale metres (renders count with both)
-render_depth_scale: 5000.0
+render_depth_scale: null    # depth PNG units per metre; null: the scene's own (TUM 5000, RawSLAM my_dataset.yaml)
 match_tolerance_s: 0.02     # nearest pose within this of each frame (TUM tools' tolerance)
 anchor_first: true          # move the trajectory rigidly so the first frame sits at its GT pose (as in-repo backbones)
