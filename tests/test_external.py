@@ -1,7 +1,6 @@
 """The external-backbone adapter, driven by tests/fixtures/fake_slam.py: trajectory and renders read back and
 matched by timestamp, a run recorded like any other, and each failure named clearly."""
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
