@@ -156,7 +156,7 @@ def test_hdr_switches_act():
 
 
 def test_deterministic_for_a_seed(tum_scene):
-    ov = ["backbone.tracking.iters=50"]
+    ov = ["backbone.tracking.iters=50", "backbone.mapping.iters=50", "backbone.mapping.new_submap_iters=50"]
     a, b = make(tum_scene, ov, seed=5), make(tum_scene, ov, seed=5)
     for i in range(3):
         a.process(tum_scene.frames[i])

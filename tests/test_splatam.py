@@ -127,7 +127,7 @@ def test_hdr_switches_act(tum_scene):
 
 
 def test_deterministic_for_a_seed(tum_scene):
-    ov = ["backbone.tracking.iters=50"]
+    ov = ["backbone.tracking.iters=50", "backbone.mapping.iters=20"]
     a, b = make(tum_scene, ov, seed=3), make(tum_scene, ov, seed=3)
     for f in (tum_scene.frames[i] for i in range(3)):
         a.process(f)
