@@ -22,7 +22,9 @@ Follows VladimirYugay/Gaussian-SLAM (``src/entities/gaussian_slam.py``, ``tracke
   regulariser; Gaussians with opacity < 0.5 pruned halfway and at the end (``pruning_thre``).
 
 Evaluation renders each frame from the sub-map that was active at that frame (the one it was mapped into), as
-Gaussian-SLAM renders its sub-maps; ``n_gaussians`` is the total over sub-maps.
+Gaussian-SLAM renders its sub-maps; ``n_gaussians`` is the total over sub-maps. Every frame is a keyframe
+(``map_every`` 1), so the rendering metrics use every 5th frame (MonoGS's protocol skips keyframes and would
+score none).
 
 Through the HDR module: photometric terms from ``rawslam_exp.hdr.loss`` (``loss``, ``ssim_term``, ``bitdepth``,
 ``weighting``, with alpha³ as the opacity factor), colours from the ``param`` switch, the bit depth's alpha
@@ -248,6 +250,17 @@ class GaussianSLAMBackbone(GaussianBackboneBase):
         row.update(keyframe=int(is_kf), submap=sub.id, n_submaps=len(self.submaps), new_submap=int(new_submap),
                    n_added=n_added, n_pruned=pruned)
         return self._record(view, row, t_start, mapping_before, sum(len(m) for m in self._maps()))
+
+    def result(self, render_indices=()):
+        """As the base class; with ``mapping.every`` 1 every frame is a keyframe, so MonoGS's protocol (every 5th
+        non-keyframe) scores nothing: then every 5th frame is rendered, as Gaussian-SLAM evaluates its
+        training frames."""
+        if callable(render_indices):
+            chosen = list(render_indices(list(self.kf_indices)))
+            if not chosen and self.frame_order:
+                chosen = list(render_indices([]))
+            render_indices = chosen
+        return super().result(render_indices)
 
     def _extra(self) -> dict[str, Any]:
         return {"n_submaps": len(self.submaps),

@@ -40,6 +40,8 @@ def test_smoke_run_tracks_and_renders(tum_scene):
     np.testing.assert_allclose(res.est_c2w[0], tum_scene.gt_c2w[0], atol=1e-5)
     assert res.keyframes == [0, 1, 2, 3]  # map_every 1
     assert set(res.renders) == {1, 3} and res.renders[3]["color"].max() > 0.05
+    # every frame is a keyframe: the evaluation protocol's "every 5th non-keyframe" falls back to every 5th frame
+    assert set(bb.result(lambda kfs: [i for i in range(0, 3, 2) if i not in kfs]).renders) == {0, 2}
     for key in ("frame", "iters", "loss", "l_photo", "l_depth", "masked_fraction", "mean_weight", "exposure_a",
                 "exposure_b", "n_gaussians", "n_keyframes", "keyframe", "mapping_ms", "ms", "submap"):
         assert key in rows[1], key
