@@ -16,6 +16,7 @@ fix must never reuse stale results).
 from __future__ import annotations
 
 import hashlib
+import os
 import json
 import subprocess
 from enum import Enum
@@ -94,8 +95,12 @@ def code_version(repo: str | Path | None = None) -> str:
 
     The 8 hex digits digest ``git diff HEAD`` so that two different uncommitted states never share a
     version (a plain ``-dirty`` would let a fixed-but-uncommitted bug reuse stale results). Untracked
-    files are ignored. ``unknown`` outside git or without a git executable.
+    files are ignored. ``unknown`` outside git or without a git executable. ``$RAWSLAM_CODE_VERSION`` wins when
+    set: pin it for a long sweep whose resume must survive commits that do not change results.
     """
+    pinned = os.environ.get("RAWSLAM_CODE_VERSION")
+    if pinned:
+        return pinned
     repo = Path(repo) if repo is not None else REPO_ROOT
     try:
         head = _git(repo, "rev-parse", "HEAD").strip()
