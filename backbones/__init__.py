@@ -26,7 +26,6 @@ REGISTRY: dict[str, str] = {
     "orbslam2": "backbones.orbslam2:OrbSlam2Backbone",
     "external": "backbones.external:ExternalBackbone",
     "droid_w": "backbones.external:ExternalBackbone",  # the external adapter, recorded as droid_w
-    # named by the paper's tables, not built yet: their runs fail with "not implemented"
     "splatam": "backbones.splatam:SplaTAMBackbone",
     "gaussian_slam": "backbones.gaussian_slam:GaussianSLAMBackbone",
 }

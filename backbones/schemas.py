@@ -66,11 +66,6 @@ class StaticConfig:
     name: str = "static"
 
 
-@dataclass
-class PlaceholderConfig:
-    name: str = "placeholder"
-
-
 
 @dataclass
 class SplaTAMTracking:
@@ -184,7 +179,7 @@ class GaussianSLAMConfig:
     map: GaussianSLAMMap = field(default_factory=GaussianSLAMMap)
 
 #: schema name in the ``backbone`` group → dataclass
-SCHEMAS = {"monogs_schema": MonoGSConfig, "static_schema": StaticConfig, "placeholder_schema": PlaceholderConfig,
+SCHEMAS = {"monogs_schema": MonoGSConfig, "static_schema": StaticConfig,
            "splatam_schema": SplaTAMConfig, "gaussian_slam_schema": GaussianSLAMConfig}
 
 

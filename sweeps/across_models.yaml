@@ -3,7 +3,7 @@
 # tables: every backbone as an LDR baseline (backbone_ldr: the switches of its <backbone>_ldr preset) and with
 # the HDR GS module (hdr_module). The basic sweeper forms products, so backbone x method; a command-line group
 # choice wins over a preset's default, so backbone=<b> holds for both methods. 5 x 2 x 10 scenes = 100 jobs.
-# Only monogs is implemented: the others fail with "not implemented" (recorded as failures).
+# droid_w runs an outside checkout (backbone.checkout=/path/to/DROID-W); without one its runs fail with that message.
 sweep_name: across_models
 hydra:
   sweeper:

@@ -1,7 +1,6 @@
 # @package _global_
 # Paper Table "Quantitative results across scenes" (reports/main.yaml) and the per-scene supplementary tables
 # (reports/ate_per_scene.yaml, render_per_scene.yaml): 6 methods x 10 RawSLAM scenes = 60 jobs.
-# splatam/gaussian_slam fail with "not implemented" until those backbones exist (recorded as failures).
 sweep_name: main
 hydra:
   sweeper:

@@ -1,7 +1,7 @@
 """``python -m rawslam_exp.bench <name> [args]``: benchmark dispatcher.
 
 Each entry maps a subcommand to a module with ``main(argv) -> int``; modules are imported lazily so a
-missing or broken one only affects its own subcommand. Add ``slam`` and ``sweep`` here when they exist.
+missing or broken one only affects its own subcommand.
 """
 from __future__ import annotations
 
