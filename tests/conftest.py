@@ -94,3 +94,20 @@ def mlflow_server(tmp_path):
         yield server.start()
     finally:
         server.stop()
+
+
+def run_smoke_seed(tmp_path: Path, overrides: list[str], name: str = "seed", n_frames: int = 8):
+    """One seed through the real runner on a smoke-sized synthetic scene; asserts it finished ok with
+    finite poses and returns ``(outcome, traj_est rows)``."""
+    import numpy as np
+
+    from rawslam_exp.config import compose
+    from rawslam_exp.runner import run_seed
+
+    cfg = compose(["scene=synthetic/standard", "debug=smoke", f"scene.max_frames={n_frames}", "seeds=[0]",
+                   *overrides])
+    out = run_seed(cfg, 0, tmp_path / name, progress=False)
+    assert out.status == "ok", (overrides, out.reason)
+    traj = np.loadtxt(tmp_path / name / "traj_est.txt")
+    assert traj.shape == (n_frames, 8) and np.isfinite(traj).all()
+    return out, traj

@@ -4,12 +4,13 @@ import math
 
 import numpy as np
 import pytest
+from conftest import run_smoke_seed
 import torch
 
 from backbones import BackboneStopped, make_backbone
 from backbones.gaussian_slam import GaussianSLAMBackbone, view_distribution
 from rawslam_exp.config import compose
-from rawslam_exp.runner import open_configured_scene, run_seed, scene_info
+from rawslam_exp.runner import open_configured_scene, scene_info
 
 TUM = ["backbone=gaussian_slam", "scene=tum/fr1_rpy_test", "bitdepth=8", "debug=smoke", "scene.max_frames=4",
        "backbone.tracking.iters=100"]
@@ -177,10 +178,5 @@ def test_stops_on_non_finite_map(tum_scene):
 
 @pytest.mark.slow
 def test_smoke_run_through_the_runner(tmp_path):
-    cfg = compose(["method=gaussian_slam_ldr", "scene=synthetic/standard", "debug=smoke", "scene.max_frames=8",
-                   "seeds=[0]"])
-    out = run_seed(cfg, 0, tmp_path / "g", progress=False)
-    assert out.status == "ok", out.reason
-    traj = np.loadtxt(tmp_path / "g" / "traj_est.txt")
-    assert traj.shape == (8, 8) and np.isfinite(traj).all()
+    out, _ = run_smoke_seed(tmp_path, ["method=gaussian_slam_ldr"], "g")
     assert "ate_rmse_cm" in out.metrics and "psnr" in out.metrics

@@ -2,12 +2,13 @@
 switches acting through the engine, determinism and failure handling (debug=smoke, a few TUM frames)."""
 import numpy as np
 import pytest
+from conftest import run_smoke_seed
 import torch
 
 from backbones import BackboneStopped, make_backbone
 from backbones.splatam import SplaTAMBackbone
 from rawslam_exp.config import compose
-from rawslam_exp.runner import open_configured_scene, run_seed, scene_info
+from rawslam_exp.runner import open_configured_scene, scene_info
 
 TUM = ["backbone=splatam", "scene=tum/fr1_rpy_test", "bitdepth=8", "debug=smoke", "scene.max_frames=5"]
 PLAIN = ["loss=l1", "weighting=none", "ssim_term=false"]  # no window or image-wide term reaches across the mask
@@ -146,10 +147,5 @@ def test_stops_on_non_finite_map(tum_scene):
 
 @pytest.mark.slow
 def test_smoke_run_through_the_runner(tmp_path):
-    cfg = compose(["method=splatam_ldr", "scene=synthetic/standard", "debug=smoke", "scene.max_frames=8",
-                   "seeds=[0]"])
-    out = run_seed(cfg, 0, tmp_path / "s", progress=False)
-    assert out.status == "ok", out.reason
-    traj = np.loadtxt(tmp_path / "s" / "traj_est.txt")
-    assert traj.shape == (8, 8) and np.isfinite(traj).all()
+    out, _ = run_smoke_seed(tmp_path, ["method=splatam_ldr"], "s")
     assert "ate_rmse_cm" in out.metrics and "psnr" in out.metrics

@@ -5,8 +5,8 @@ The default suite toggles each switch once from the all-off baseline; the full 4
 """
 import itertools
 
-import numpy as np
 import pytest
+from conftest import run_smoke_seed
 
 from rawslam_exp.config import compose
 from rawslam_exp.runner import run_seed
@@ -21,11 +21,7 @@ def overrides(switches: dict) -> list[str]:
 
 
 def check_run(tmp_path, switches: dict, name: str):
-    cfg = compose(overrides(switches))
-    out = run_seed(cfg, 0, tmp_path / name, progress=False)
-    assert out.status == "ok", (switches, out.reason)
-    traj = np.loadtxt(tmp_path / name / "traj_est.txt")
-    assert traj.shape == (8, 8) and np.isfinite(traj).all()
+    out, _ = run_smoke_seed(tmp_path, ["backbone=monogs", *[f"{k}={v}" for k, v in switches.items()]], name)
     assert out.metrics["ate_rmse_cm"] < 5.0  # smoke budget on the easy scene; static scores worse (see below)
     assert "psnr" in out.metrics
     assert ("psnr_mu" in out.metrics) == (switches["bitdepth"] == "16")
