@@ -66,7 +66,6 @@ class StaticConfig:
     name: str = "static"
 
 
-
 @dataclass
 class SplaTAMTracking:
     iters: int = 200
