@@ -10,7 +10,7 @@ import re
 from dataclasses import dataclass, field
 from enum import Enum
 from pathlib import Path
-from typing import Any, List, Optional
+from typing import Any, Dict, List, Optional
 
 from hydra.core.config_store import ConfigStore
 
@@ -110,6 +110,9 @@ class SceneConfig:
     synth_frames: Optional[int] = None
     synth_width: Optional[int] = None
     synth_height: Optional[int] = None
+    # generator knobs (SynthParams fields) on top of the preset, e.g. {sensor_noise: false} (stressor sweep);
+    # they name a different scene folder, so each variant is generated once
+    synth: Dict[str, Any] = field(default_factory=dict)
     stride: int = 1
     max_frames: Optional[int] = None
     fail_ate_m: Optional[float] = None  # None: 10 % of the GT path length (rawslam scenes set 2.5)

@@ -257,8 +257,12 @@ def open_source(scene_cfg: Any):
     from .synth import ensure_scene
 
     preset = _get(scene_cfg, "preset") or name
+    knobs = _get(scene_cfg, "synth") or {}  # realism knobs of the generator (SynthParams fields), e.g. stressors
+    if hasattr(knobs, "items"):
+        knobs = {str(k): v for k, v in knobs.items()}
     path = ensure_scene(preset, root, frames=_get(scene_cfg, "synth_frames"), width=_get(scene_cfg, "synth_width"),
-                        height=_get(scene_cfg, "synth_height"), seed=int(_get(scene_cfg, "synth_seed", 0) or 0))
+                        height=_get(scene_cfg, "synth_height"), seed=int(_get(scene_cfg, "synth_seed", 0) or 0),
+                        **knobs)
     return RawSlamScene(Path(path), name=name or preset, dataset="synthetic")
 
 
