@@ -30,9 +30,9 @@ CASES = {  # the slow monogs case first: it overlaps the four static ones on the
     "killed": (2, "kill", "static", ""),
     "server_down": (3, "server_down", "static", ""),
 }
-# Each fault sweep takes 2-3 min on the shared 2-core machine: slow. The default suite keeps the preset and
-# loky-worker tests below.
-LAUNCHERS = [pytest.param("rawslam_joblib", marks=pytest.mark.slow),
+# Each fault sweep takes 1-3 min on 2 cores: the joblib one runs in the default suite (the faults are tested in CI),
+# the submitit_local one is slow.
+LAUNCHERS = [pytest.param("rawslam_joblib"),  # in the default suite: the issue wants the fault tests in CI
              pytest.param("rawslam_submitit_local", marks=pytest.mark.slow)]
 
 
