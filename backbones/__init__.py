@@ -62,6 +62,7 @@ class BackboneResult:
     frame_log: list[dict[str, Any]]
     early_stop_reason: str | None = None
     finite: bool = True
+    renders_map: bool = True  # False for backbones without a renderable map: rendering metrics are absent
     extra: dict[str, Any] = field(default_factory=dict)
 
     @property

@@ -121,7 +121,6 @@ class MonoGSBackbone(Backbone):
         self.mapping_s = 0.0
         self.log: list[dict[str, Any]] = []
         self.median_depth = 1.0
-        self.early_stop: str | None = None
         self.iteration_scale = float(cfg.engine.get("iteration_scale", 1.0))
 
     def _iters(self, n) -> int:
@@ -427,5 +426,5 @@ class MonoGSBackbone(Backbone):
             renders = {int(i): self.render(int(i)) for i in render_indices if int(i) in self.est_w2c}
         return BackboneResult(est_c2w=est, frame_indices=list(self.frame_order), keyframes=list(self.kf_indices),
                               renders=renders, n_gaussians=len(self.map), tracking_s=self.tracking_s,
-                              mapping_s=self.mapping_s, frame_log=self.log, early_stop_reason=self.early_stop,
+                              mapping_s=self.mapping_s, frame_log=self.log,
                               finite=finite)

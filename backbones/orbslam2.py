@@ -539,6 +539,7 @@ class OrbSlam2Backbone(Backbone):
         return BackboneResult(est_c2w=self.trajectory(), frame_indices=list(self._indices),
                               keyframes=[kf.frame_index for kf in self.keyframes], renders={}, n_gaussians=0,
                               tracking_s=self._tracking_s, mapping_s=self._mapping_s, frame_log=self._log,
+                              renders_map=False,
                               extra={"n_map_points": len(self.points), "n_features_max": self.n_features})
 
 

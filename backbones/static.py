@@ -42,4 +42,4 @@ class StaticBackbone(Backbone):
         est = np.repeat(self._first[None], n, axis=0) if n else np.zeros((0, 4, 4))
         return BackboneResult(est_c2w=est, frame_indices=list(self._indices), keyframes=self._indices[:1],
                               renders={}, n_gaussians=0, tracking_s=self._tracking_s, mapping_s=0.0,
-                              frame_log=self._log)
+                              frame_log=self._log, renders_map=False)

@@ -71,10 +71,6 @@ def validate_config(cfg: DictConfig) -> None:
         raise ValueError(f"backbone.name: unknown backbone {cfg.backbone.name!r}; expected one of {sorted(REGISTRY)}")
 
 
-def _select(cfg: DictConfig, dotted: str):
-    return OmegaConf.select(cfg, dotted)
-
-
 def preset_switches(name: str) -> dict[str, str] | None:
     """The switches a method preset sets, read from ``conf/method/<name>.yaml`` (None: no such preset)."""
     path = CONF_DIR / "method" / f"{name}.yaml"
@@ -100,7 +96,7 @@ def recorded_method(cfg: DictConfig) -> str:
     if switches is None:
         return "custom"
     for key, value in switches.items():
-        if _s(_select(cfg, SWITCHES[key])) != value:
+        if _s(OmegaConf.select(cfg, SWITCHES[key])) != value:
             return "custom"
     return str(cfg.method)
 

@@ -66,7 +66,8 @@ def evaluate_result(result: BackboneResult, scene, *, fail_ate_m: float | None, 
                                          scene.bitdepth, radiance, lpips=lpips))
         metrics.update(depth_metrics([result.renders[i]["depth"] for i in ids], [f.depth for f in frames]))
     else:
-        reasons["psnr"] = "backbone renders no map" if finite else "non-finite state"
+        reasons["psnr"] = ("non-finite state" if not finite else "backbone renders no map" if not result.renders_map
+                           else "no frame rendered: no non-keyframe fell on the eval interval")
     expected = n_expected if n_expected is not None else len(scene.frames)
     early = result.early_stop_reason
     if early is None and crashed_reason is None and result.n_frames < expected:
