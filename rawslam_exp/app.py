@@ -111,6 +111,15 @@ def _flatten(prefix: str, node: Any, out: dict[str, str]) -> None:
         out[prefix] = _s(node)
 
 
+def synth_knobs(cfg: DictConfig) -> str:
+    """The generator knobs a synthetic scene was made with beyond its preset (``scene.synth``), as sorted
+    ``key=value`` pairs, or ``defaults``: the stressor table's rows (a knob variant keeps its preset's scene name)."""
+    knobs = OmegaConf.select(cfg, "scene.synth", default=None) or {}
+    if hasattr(knobs, "items"):
+        knobs = OmegaConf.to_container(knobs, resolve=True) if isinstance(knobs, DictConfig) else dict(knobs)
+    return ",".join(f"{k}={_s(v)}" for k, v in sorted(knobs.items())) or "defaults"
+
+
 def contract_params(cfg: DictConfig, *, config_hash: str, scene) -> dict[str, str]:
     """The MLflow record's params (DESIGN.md), all strings, plus the backbone's hyperparameters flattened."""
     params = {
@@ -123,6 +132,7 @@ def contract_params(cfg: DictConfig, *, config_hash: str, scene) -> dict[str, st
         "engine.height": _s(scene.height), "engine.rasterizer": _s(cfg.engine.rasterizer),
         "engine.device": _s(cfg.engine.device), "eval.color_refinement_iters": _s(cfg.eval.color_refinement_iters),
         "n_frames_stream": _s(len(scene.frames)),
+        "scene.synth": synth_knobs(cfg),
     }
     bb = OmegaConf.to_container(cfg.backbone, resolve=True, enum_to_str=True)
     bb.pop("name", None)

@@ -2,7 +2,9 @@
 [--format tex,md,csv] [--ate ate_rmse_cm|ate_rmse_kf_cm|ate_mean_cm] [--compare-published] [--data-root DIR]``
 
 TABLE: main, tum, across_models, ablation, ate_per_scene, render_per_scene, ablation_per_scene, mlp, dataset,
-all (every table), figures (trajectory overlays, exposure-sweep grid, LDR/HDR histograms as PNG).
+stressors, stressors_per_scene, synthetic_ablation, synthetic_ablation_per_scene, gt_mapping, all (every table),
+figures (trajectory overlays, exposure-sweep grid, LDR/HDR histograms as PNG), synthetic_study (issue 9: the
+synthetic tables, basin curves, paired intervals against vanilla_hdr and Kendall tau in one folder).
 """
 from __future__ import annotations
 
@@ -17,8 +19,8 @@ from rawslam_exp.report.spec import ATE_METRICS, TABLES, SpecError
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m rawslam_exp.report",
                                 description="Regenerate the paper's tables (and figures) from MLflow seed runs.")
-    p.add_argument("table", choices=[*TABLES, "all", "figures"], metavar="TABLE",
-                   help=f"one of {', '.join(TABLES)}, all, figures")
+    p.add_argument("table", choices=[*TABLES, "all", "figures", "synthetic_study"], metavar="TABLE",
+                   help=f"one of {', '.join(TABLES)}, all, figures, synthetic_study")
     p.add_argument("--tracking-uri", default=DEFAULT_URI, help=f"MLflow tracking URI (default {DEFAULT_URI})")
     p.add_argument("--experiment", default=DEFAULT_EXPERIMENT, help=f"experiment name (default {DEFAULT_EXPERIMENT})")
     p.add_argument("--sweep", default=None, help="only seed runs tagged rawslam.sweep = NAME (default: every one)")
@@ -27,6 +29,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--ate", default="ate_rmse_cm", choices=ATE_METRICS, help="which ATE the ATE columns show")
     p.add_argument("--compare-published", action="store_true",
                    help="add the paper's values, deltas and Kendall tau of the row order per metric")
+    p.add_argument("--diagnose-experiment", default="rawslam-diagnose",
+                   help="synthetic_study: the experiment of the `diagnose basin` runs (default rawslam-diagnose)")
     p.add_argument("--data-root", default=None,
                    help="scene folders for `dataset` and the histograms of `figures` (default $RAWSLAM_DATA or "
                         "data/rawslam)")
@@ -39,7 +43,13 @@ def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     formats = [f.strip() for f in args.format.split(",") if f.strip()]
     try:
-        if args.table == "figures":
+        if args.table == "synthetic_study":
+            from rawslam_exp.report.study import build_synthetic_study
+
+            written = {"synthetic_study": build_synthetic_study(
+                uri=args.tracking_uri, experiment=args.experiment, diagnose_experiment=args.diagnose_experiment,
+                out=args.out, formats=formats)}
+        elif args.table == "figures":
             from rawslam_exp.report.figures import build_figures
 
             written = {"figures": build_figures(uri=args.tracking_uri, experiment=args.experiment, sweep=args.sweep,

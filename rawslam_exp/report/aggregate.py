@@ -15,6 +15,12 @@ from rawslam_exp.report.spec import Block, Metric, Row, TableSpec
 
 OK, FAIL, MISSING = "ok", "FAIL", "missing"
 
+#: Params whose non-default value makes a run a different experiment on the same scene name: a stressor
+#: variant of a synthetic preset keeps the preset's name, and a GT-pose run has no tracking. A table includes
+#: such runs only when its spec matches on the param (stressors.yaml, gt_mapping.yaml); runs that predate a
+#: param (not recorded) count as its default.
+DEFAULT_PARAMS = {"scene.synth": "defaults", "backbone.tracking.use_gt_poses": "false"}
+
 
 @dataclass
 class Entry:
@@ -151,9 +157,28 @@ def _rank(entries: list[Entry], metrics: dict[str, Metric], scenes: list[str]) -
                     members[i].ranks[(m, where)] = rk
 
 
+def _spec_params(spec: TableSpec) -> set[str]:
+    keys = {k for b in spec.blocks for k in b.match}
+    for r in spec.rows:
+        keys |= set(r.match) | {k for bm in r.block_match.values() for k in bm}
+    return keys
+
+
+def default_runs(spec: TableSpec, runs: pd.DataFrame) -> pd.DataFrame:
+    """``runs`` without those whose ``DEFAULT_PARAMS`` differ from the default, unless the spec matches on them."""
+    named = _spec_params(spec)
+    for param, default in DEFAULT_PARAMS.items():
+        if param in named or param not in runs.columns:
+            continue
+        value = runs[param]
+        runs = runs[value.isna() | (value.astype(str).str.lower() == default)]
+    return runs
+
+
 def aggregate(spec: TableSpec, runs: pd.DataFrame, metrics: dict[str, Metric]) -> TableResult:
     """Every (row, block) of ``spec`` filled from ``runs``; entries with no runs on the table's scenes are left
     out (rows with no runs are omitted, not an error)."""
+    runs = default_runs(spec, runs)
     matched = []
     for row in spec.rows:
         for block in spec.blocks:

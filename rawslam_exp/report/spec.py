@@ -14,7 +14,8 @@ import yaml
 
 REPORTS_DIR = Path(__file__).resolve().parents[2] / "reports"
 TABLES = ("main", "tum", "across_models", "ablation", "ate_per_scene", "render_per_scene", "ablation_per_scene",
-          "mlp", "dataset")
+          "mlp", "dataset", "stressors", "stressors_per_scene", "synthetic_ablation", "synthetic_ablation_per_scene",
+          "gt_mapping")
 ATE_METRICS = ("ate_rmse_cm", "ate_rmse_kf_cm", "ate_mean_cm")
 PALETTES = {  # rank 1, 2, 3 cell colours (paper, Experiments: HDR greens, LDR reds)
     "hdr": ("99E4B0", "d8fcdb", "fffbda"),
@@ -87,6 +88,7 @@ class TableSpec:
     toggles: list[str] = field(default_factory=list)
     toggles_tex: list[str] = field(default_factory=list)
     common_subset: list[str] = field(default_factory=list)
+    plot: list[str] = field(default_factory=list)  # metrics drawn as grouped bars (rows × blocks) in TABLE.png
     # datasets shown when the store has no run of ``dataset`` (smoke sweeps run on synthetic scenes); a real
     # dataset never stands in for another (a TUM table never shows RawSLAM runs)
     fallback_datasets: list[str] = field(default_factory=lambda: ["synthetic"])
@@ -166,7 +168,7 @@ def load_spec(name: str, reports_dir: Path | str = REPORTS_DIR) -> TableSpec:
                      reference=data.get("reference"), groups=dict(data.get("groups") or {}),
                      toggles=list(data.get("toggles") or []),
                      toggles_tex=list(data.get("toggles_tex") or data.get("toggles") or []),
-                     common_subset=list(data.get("common_subset") or []),
+                     common_subset=list(data.get("common_subset") or []), plot=list(data.get("plot") or []),
                      fallback_datasets=[str(d) for d in data.get("fallback_datasets", ["synthetic"]) or []])
     if layout == "dataset":
         return spec
@@ -201,7 +203,7 @@ def load_spec(name: str, reports_dir: Path | str = REPORTS_DIR) -> TableSpec:
     if len(set(keys)) != len(keys):
         raise SpecError(f"{path}: row keys must be unique, got {keys}")
     for b in spec.blocks:
-        for c in b.columns + spec.common_subset:
+        for c in b.columns + spec.common_subset + spec.plot:
             if c not in metrics:
                 raise SpecError(f"{path}: column {c!r} is not in reports/metrics.yaml")
     if spec.reference is not None and spec.reference not in keys:

@@ -1,0 +1,56 @@
+"""``TABLE.png`` for specs with ``plot: [metric, …]``: one panel per metric, a group of bars per row (one bar
+per block: the stressor table's methods), bar = the across-scene mean, dots = the per-scene means, so a knob
+that matters on one preset only is still visible. A row whose scenes all failed in a block gets an "F"."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from rawslam_exp.report.aggregate import FAIL, OK, TableResult
+
+BLOCK_COLOURS = ("#d62728", "#2ca02c", "#ff7f0e", "#1f77b4", "#9467bd", "#8c564b")
+
+
+def plot_table(res: TableResult, path: Path | str) -> Path | None:
+    """Draw the spec's ``plot`` metrics; None (nothing written) when no entry has any of them."""
+    metrics = [m for m in res.spec.plot if any(m in e.columns for e in res.entries)]
+    if not metrics:
+        return None
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = [r for r in res.spec.rows if any(e.row.key == r.key for e in res.entries)]
+    fig, axes = plt.subplots(len(metrics), 1, figsize=(max(6.0, 1.1 * len(rows) + 2), 2.8 * len(metrics)),
+                             squeeze=False)
+    for ax, m in zip(axes[:, 0], metrics):
+        blocks = [b for b in res.spec.blocks if m in b.columns]
+        width = 0.8 / max(len(blocks), 1)
+        for j, b in enumerate(blocks):
+            colour = BLOCK_COLOURS[j % len(BLOCK_COLOURS)]
+            for i, r in enumerate(rows):
+                e = next((e for e in res.entries if e.row.key == r.key and e.block.name == b.name), None)
+                if e is None:
+                    continue
+                x = i - 0.4 + width * (j + 0.5)
+                v = e.summary.get(m)
+                if v is not None and np.isfinite(v):
+                    ax.bar(x, v, width * 0.9, color=colour, alpha=0.75, label=b.name if i == 0 else None)
+                ok = e.per_scene[e.per_scene["state"] == OK][m].dropna()
+                ax.plot([x] * len(ok), ok.values, "k.", ms=3)
+                if (e.per_scene["state"] == FAIL).any():
+                    ax.annotate("F", (x, 0), ha="center", va="bottom", color="red", fontsize=8, weight="bold")
+        met = res.metrics[m]
+        ax.set_ylabel(f"{met.label} {met.arrow}")
+        ax.set_xticks(range(len(rows)))
+        ax.set_xticklabels([r.label for r in rows], rotation=20, ha="right", fontsize=8)
+        ax.grid(axis="y", alpha=0.3)
+        ax.legend(fontsize=7, ncol=len(blocks))
+    fig.suptitle(res.spec.title + (f"  ({', '.join(res.scenes)})" if res.scenes else ""), fontsize=9)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return path

@@ -1,0 +1,270 @@
+"""``python -m rawslam_exp.report synthetic_study``: the synthetic evidence of issue 9 in one folder.
+
+Sections (each also its own .tex / .md / .csv): the ablation on the four presets (``synthetic_ablation``,
+``synthetic_ablation_per_scene``), the stressor sweep (``stressors``, ``stressors_per_scene`` + PNG), mapping
+with GT poses (``gt_mapping``), the tracking-basin curves (diagnostic runs of ``diagnose basin``), and the
+findings: run-paired bootstrap intervals against ``vanilla_hdr`` and Kendall's tau of the ablation ordering
+against the paper's. A section with no runs says which command fills it; the study never invents a value.
+
+Pairing. Synthetic presets are few (four), so an interval resampling scenes alone says little. The intervals
+here pair runs: (preset, seed) of a row against the same (preset, seed) of the reference row; the seeds of a
+synthetic run share the scene and vary only the engine's randomness.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from rawslam_exp.report.aggregate import Entry, TableResult
+from rawslam_exp.report.build import DEFAULT_EXPERIMENT, DEFAULT_URI, build_table, write_table
+from rawslam_exp.report.load import ReportError, client_for, load_seed_runs
+from rawslam_exp.report.published import kendall_frame
+from rawslam_exp.report.stats import paired_bootstrap
+
+HARD_PRESETS = ("sunlit_window", "dark_candles", "high_contrast")
+STUDY_TABLES = ("synthetic_ablation", "synthetic_ablation_per_scene", "stressors", "stressors_per_scene", "gt_mapping")
+FILL = {  # the command that fills each section
+    "synthetic_ablation": "python -m rawslam_exp -m +sweep=synthetic_ablation",
+    "synthetic_ablation_per_scene": "python -m rawslam_exp -m +sweep=synthetic_ablation",
+    "stressors": "python -m rawslam_exp -m +sweep=stressors",
+    "stressors_per_scene": "python -m rawslam_exp -m +sweep=stressors",
+    "gt_mapping": "python -m rawslam_exp -m +sweep=gt_mapping",
+    "basin": "python -m rawslam_exp.diagnose basin synthetic/high_contrast",
+}
+DEFAULT_DIAGNOSE_EXPERIMENT = "rawslam-diagnose"
+
+
+@dataclass
+class Comparison:
+    """A row against the reference row on one metric, paired by (preset, seed)."""
+
+    table: str
+    block: str
+    row: str
+    reference: str
+    metric: str
+    scenes: str
+    n_pairs: int
+    diff: float
+    ci_low: float
+    ci_high: float
+    better: str
+
+    @property
+    def verdict(self) -> str:
+        if self.n_pairs < 2 or not np.isfinite(self.ci_low):
+            return "too few paired runs"
+        lower_better = self.better == "lower"
+        if self.ci_high < 0:
+            return "better" if lower_better else "worse"
+        if self.ci_low > 0:
+            return "worse" if lower_better else "better"
+        return "interval includes 0"
+
+
+def run_pairs(e: Entry, ref: Entry, metric: str, scenes: list[str] | None = None) -> np.ndarray:
+    """Differences ``e - ref`` of ``metric`` over the (scene, seed) cells both completed (ok runs)."""
+    a, b = e.seed_table(metric), ref.seed_table(metric)
+    if a.empty or b.empty:
+        return np.array([], dtype=float)
+    rows = [s for s in a.index if s in b.index and (scenes is None or s in scenes)]
+    cols = [c for c in a.columns if c in b.columns]
+    d = (a.loc[rows, cols] - b.loc[rows, cols]).to_numpy(dtype=float).ravel()
+    return d[np.isfinite(d)]
+
+
+def compare(res: TableResult, row: str, reference: str, metric: str, scenes: list[str] | None = None,
+            block: str | None = None) -> Comparison | None:
+    """``row`` against ``reference`` in the same block (first block holding both when ``block`` is None)."""
+    for b in res.spec.blocks:
+        if block is not None and b.name != block:
+            continue
+        e = next((x for x in res.entries if x.row.key == row and x.block.name == b.name), None)
+        r = next((x for x in res.entries if x.row.key == reference and x.block.name == b.name), None)
+        if e is None or r is None or metric not in e.columns or metric not in r.columns:
+            continue
+        d = run_pairs(e, r, metric, scenes)
+        lo, hi = paired_bootstrap(d) if d.size >= 2 else (float("nan"), float("nan"))
+        return Comparison(res.spec.name, b.name, row, reference, metric,
+                          "+".join(scenes) if scenes else "all", int(d.size),
+                          float(d.mean()) if d.size else float("nan"), lo, hi, res.metrics[metric].better)
+    return None
+
+
+def all_comparisons(res: TableResult, scenes: list[str] | None = None) -> list[Comparison]:
+    """Every row against the spec's reference row, per block and metric."""
+    out = []
+    for e in res.entries:
+        if e.row.key == res.spec.reference:
+            continue
+        for m in e.columns:
+            c = compare(res, e.row.key, res.spec.reference, m, scenes, block=e.block.name)
+            if c is not None:
+                out.append(c)
+    return out
+
+
+def basin_frame(uri: str, experiment: str) -> pd.DataFrame:
+    """The ``diagnose basin`` runs: one line per (scene, setting, offset) with the success rate and the mean
+    iterations; the latest run of a (scene, setting) wins. Empty when the experiment has none."""
+    client = client_for(uri)
+    exp = client.get_experiment_by_name(experiment)
+    if exp is None:
+        return pd.DataFrame()
+    runs = client.search_runs([exp.experiment_id], "tags.`rawslam.diagnostic` = 'basin'", max_results=5000,
+                              order_by=["attributes.start_time DESC"])
+    seen, rows = set(), []
+    for run in runs:
+        p = run.data.params
+        setting = f"{p.get('loss')}-{p.get('param')}-{p.get('weighting')}-ssim_{p.get('ssim_term')}-{p.get('bitdepth')}bit"
+        key = (p.get("scene"), setting)
+        if key in seen:
+            continue
+        seen.add(key)
+        iters = {m.step: m.value for m in client.get_metric_history(run.info.run_id, "iters_mean")}
+        for m in client.get_metric_history(run.info.run_id, "success_rate"):
+            rows.append({"scene": p.get("scene"), "setting": setting, "t_cm": m.step / 10.0,
+                         "success_rate": m.value, "iters": iters.get(m.step, np.nan),
+                         "basin_width_cm": run.data.metrics.get("basin_width_cm", np.nan)})
+    return pd.DataFrame.from_records(rows)
+
+
+def _fmt(v: float, digits: int = 2) -> str:
+    return f"{v:+.{digits}f}" if np.isfinite(v) else "–"
+
+
+def comparisons_markdown(comps: list[Comparison]) -> str:
+    lines = ["| table | block | row | metric | presets | pairs | Δ vs reference | 95 % interval | verdict |",
+             "|:---|:---|:---|:---|:---|---:|---:|:---|:---|"]
+    for c in comps:
+        lines.append(f"| {c.table} | {c.block or '–'} | {c.row} − {c.reference} | {c.metric} | {c.scenes} | "
+                     f"{c.n_pairs} | {_fmt(c.diff)} | [{_fmt(c.ci_low)}, {_fmt(c.ci_high)}] | {c.verdict} |")
+    return "\n".join(lines)
+
+
+def basin_markdown(basin: pd.DataFrame) -> str:
+    sizes = sorted(basin.t_cm.unique())
+    lines = ["| scene | setting | " + " | ".join(f"{t:g} cm" for t in sizes) + " | width (cm) | iterations |",
+             "|:---|:---|" + "---:|" * (len(sizes) + 2)]
+    for (scene, setting), g in basin.groupby(["scene", "setting"], sort=True):
+        g = g.set_index("t_cm")
+        cells = [f"{g.at[t, 'success_rate']:.0%}" if t in g.index else "–" for t in sizes]
+        lines.append(f"| {scene} | {setting} | " + " | ".join(cells) +
+                     f" | {g['basin_width_cm'].iloc[0]:g} | {g['iters'].mean():.0f} |")
+    return "\n".join(lines)
+
+
+def _entry(res: TableResult | None, row: str, block: str) -> Entry | None:
+    if res is None:
+        return None
+    return next((e for e in res.entries if e.row.key == row and e.block.name == block), None)
+
+
+def findings(tables: dict[str, TableResult], basin: pd.DataFrame) -> list[str]:
+    """The questions of issue 9, answered from the records (or said to be unanswered)."""
+    out = []
+    abl = tables.get("synthetic_ablation")
+    hard = [s for s in HARD_PRESETS if abl is not None and s in abl.scenes]
+    c = compare(abl, "r8_full", "r1_base", "ate_rmse_cm", hard, block="HDR") if abl and hard else None
+    if c is not None and c.n_pairs:
+        out.append(f"ours_hdr − vanilla_hdr ATE on the hard presets ({c.scenes}): {_fmt(c.diff)} cm over "
+                   f"{c.n_pairs} paired runs, 95 % interval [{_fmt(c.ci_low)}, {_fmt(c.ci_high)}]: {c.verdict}.")
+    else:
+        out.append("ours_hdr vs vanilla_hdr ATE on the hard presets: no paired runs "
+                   f"(`{FILL['synthetic_ablation']}`).")
+    for name, res, row, ref in (("tracked", abl, "r2_log", "r1_base"),
+                                ("GT poses", tables.get("gt_mapping"), "hdr_module", "vanilla_hdr")):
+        c = compare(res, row, ref, "psnr_mu") if res is not None else None
+        if c is not None and c.n_pairs:
+            out.append(f"log − linear PSNR-µ ({name}, {res.spec.name}): {_fmt(c.diff)} dB over {c.n_pairs} paired "
+                       f"runs, [{_fmt(c.ci_low)}, {_fmt(c.ci_high)}]: {c.verdict}.")
+        else:
+            out.append(f"log vs linear PSNR-µ ({name}): no paired runs.")
+    if abl is not None and abl.kendall is not None and len(abl.kendall):
+        for _, k in abl.kendall.iterrows():
+            if k["metric"] == "ate_rmse_cm" and k["n_rows"] >= 2:
+                out.append(f"Kendall τ of the {k['block']} ablation ordering by ATE against the paper's: "
+                           f"{k['kendall_tau']:.2f} over {int(k['n_rows'])} rows.")
+    if len(basin):
+        widths = basin.groupby(["scene", "setting"])["basin_width_cm"].first()
+        out.append("basin widths (cm): " + "; ".join(f"{s} {st}: {w:g}" for (s, st), w in widths.items()) + ".")
+    else:
+        out.append(f"basin widths: no diagnostic runs (`{FILL['basin']}`).")
+    return out
+
+
+def build_synthetic_study(*, uri: str = DEFAULT_URI, experiment: str = DEFAULT_EXPERIMENT,
+                          diagnose_experiment: str = DEFAULT_DIAGNOSE_EXPERIMENT, out: Path | str = "reports/out",
+                          formats=("tex", "md", "csv")) -> list[Path]:
+    """Write ``<out>/synthetic_study/``: each section's tables, ``comparisons.csv``, ``basin.csv``/``.png``,
+    ``kendall.csv`` and ``synthetic_study.md``. Raises ``ReportError`` only when no section has data."""
+    out = Path(out) / "synthetic_study"
+    out.mkdir(parents=True, exist_ok=True)
+    runs = load_seed_runs(uri, experiment)  # every sweep: the study spans four of them
+    written: list[Path] = []
+    tables: dict[str, TableResult] = {}
+    for t in STUDY_TABLES:
+        res = build_table(t, runs, experiment=experiment)
+        if res.entries:
+            tables[t] = res
+            written += write_table(res, out, formats)
+    basin = basin_frame(uri, diagnose_experiment)
+    if len(basin):
+        from rawslam_exp.diagnose.basin import plot_curves
+
+        basin.to_csv(out / "basin.csv", index=False)
+        for scene, g in basin.groupby("scene"):
+            p = out / f"basin_{str(scene).replace('/', '_')}.png"
+            plot_curves(g, p)
+            written += [p]
+        written.append(out / "basin.csv")
+    if not tables and not len(basin):
+        raise ReportError(f"synthetic_study: no study runs in experiment {experiment!r} and no basin runs in "
+                          f"{diagnose_experiment!r} at {uri}; run " + "; ".join(sorted(set(FILL.values()))))
+    comps: list[Comparison] = []
+    for t in ("synthetic_ablation", "gt_mapping", "stressors"):
+        if t in tables:
+            comps += all_comparisons(tables[t])
+    if "synthetic_ablation" in tables:
+        hard = [s for s in HARD_PRESETS if s in tables["synthetic_ablation"].scenes]
+        comps += all_comparisons(tables["synthetic_ablation"], hard)
+    if comps:
+        p = out / "comparisons.csv"
+        pd.DataFrame([{**c.__dict__, "verdict": c.verdict} for c in comps]).to_csv(p, index=False,
+                                                                                  float_format="%.10g")
+        written.append(p)
+    if "synthetic_ablation" in tables:
+        tables["synthetic_ablation"].kendall = kendall_frame(tables["synthetic_ablation"])
+        p = out / "kendall.csv"
+        tables["synthetic_ablation"].kendall.to_csv(p, index=False, float_format="%.10g")
+        written.append(p)
+    doc = ["# Synthetic study", "",
+           f"From experiment `{experiment}` (seed runs) and `{diagnose_experiment}` (basin diagnostics) at `{uri}`.",
+           "Intervals: paired bootstrap (95 %) over (preset, seed) runs against the table's reference row.", "",
+           "## Findings", ""] + [f"- {f}" for f in findings(tables, basin)] + [""]
+    titles = {"synthetic_ablation": "Ablation on the four presets", "synthetic_ablation_per_scene": "Ablation per preset",
+              "stressors": "Stressor sweep", "stressors_per_scene": "Stressor sweep per preset",
+              "gt_mapping": "Mapping with ground-truth poses"}
+    for t in STUDY_TABLES:
+        doc += [f"## {titles[t]}", ""]
+        if t in tables:
+            doc += [(out / f"{t}.md").read_text() if "md" in formats else f"see {t}.csv"]
+            if (out / f"{t}.png").is_file():
+                doc += [f"![{t}]({t}.png)", ""]
+        else:
+            doc += [f"No runs yet: `{FILL[t]}`.", ""]
+    doc += ["## Tracking basin", ""]
+    if len(basin):
+        doc += [basin_markdown(basin), ""] + [f"![basin {s}](basin_{str(s).replace('/', '_')}.png)"
+                                             for s in sorted(basin.scene.unique())] + [""]
+    else:
+        doc += [f"No basin runs yet: `{FILL['basin']}`.", ""]
+    if comps:
+        doc += ["## Paired comparisons", "", comparisons_markdown(comps), ""]
+    p = out / "synthetic_study.md"
+    p.write_text("\n".join(doc))
+    written.append(p)
+    return written

@@ -1,0 +1,138 @@
+"""Issue 9 reports: the stressor table and plot, the synthetic ablation and GT-pose tables, and the
+synthetic_study folder (run-paired intervals, Kendall tau, basin curves), from seed runs built in memory and,
+end to end, from a smoke stressor sweep plus a smoke basin diagnostic."""
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from rawslam_exp.report import build_table, write_table
+from rawslam_exp.report.aggregate import default_runs
+from rawslam_exp.report.spec import load_spec
+from rawslam_exp.report.study import compare, findings, run_pairs
+
+SWITCHES = {  # (bitdepth, loss, param, weighting, ssim_term)
+    "baseline_ldr": ("8", "l1", "linear", "none", "true"),
+    "ours_ldr": ("8", "reinhard", "log", "scharr", "true"),
+    "vanilla_hdr": ("16", "l1", "linear", "none", "false"),
+    "hdr_module": ("16", "l1", "log", "none", "false"),
+    "ours_hdr": ("16", "reinhard", "log", "scharr", "true"),
+}
+
+
+def run(method, scene, seed, ate, *, synth="defaults", gt="false", psnr_mu=None, status="ok"):
+    bits, loss, param, weighting, ssim = SWITCHES[method]
+    rec = {"run_id": f"{method}-{scene}-{seed}-{synth}-{gt}", "status": status, "dataset": "synthetic",
+           "scene": scene, "seed": str(seed), "backbone": "monogs", "bitdepth": bits, "loss": loss, "param": param,
+           "weighting": weighting, "ssim_term": ssim, "method": method, "scene.synth": synth,
+           "backbone.tracking.use_gt_poses": gt, "ate_rmse_cm": ate, "psnr": 20.0, "ssim": 0.8}
+    if bits == "16":
+        rec["psnr_mu"] = psnr_mu if psnr_mu is not None else 25.0
+    return rec
+
+
+HARD = ["sunlit_window", "dark_candles", "high_contrast"]
+
+
+def test_paired_interval_excludes_zero_only_for_a_consistent_gain():
+    # ours_hdr is 1 cm better than vanilla_hdr in every (preset, seed), up to a little seed noise
+    rng = np.random.default_rng(0)
+    recs = []
+    for s in HARD:
+        for seed in range(3):
+            base = 6.0 + rng.normal(0, 0.5)
+            recs += [run("vanilla_hdr", s, seed, base), run("ours_hdr", s, seed, base - 1.0 + rng.normal(0, 0.1)),
+                     run("hdr_module", s, seed, base + rng.normal(0, 0.3))]
+    res = build_table("synthetic_ablation", pd.DataFrame(recs))
+    better = compare(res, "r8_full", "r1_base", "ate_rmse_cm", HARD, block="HDR")
+    assert better.n_pairs == 9 and better.diff == pytest.approx(-1.0, abs=0.1)
+    assert better.ci_high < 0 and better.verdict == "better"
+    noisy = compare(res, "r2_log", "r1_base", "ate_rmse_cm", HARD, block="HDR")
+    assert noisy.ci_low < 0 < noisy.ci_high and noisy.verdict == "interval includes 0"
+
+
+def test_run_pairs_use_only_cells_both_rows_completed():
+    recs = [run("vanilla_hdr", "standard", 0, 1.0), run("vanilla_hdr", "standard", 1, 2.0),
+            run("ours_hdr", "standard", 0, 0.5), run("ours_hdr", "standard", 1, 9.0, status="failed")]
+    res = build_table("synthetic_ablation", pd.DataFrame(recs))
+    e = next(x for x in res.entries if x.row.key == "r8_full")
+    ref = next(x for x in res.entries if x.row.key == "r1_base" and x.block.name == "HDR")
+    assert run_pairs(e, ref, "ate_rmse_cm").tolist() == [-0.5]
+
+
+def test_stressor_variants_and_gt_pose_runs_stay_out_of_the_ordinary_tables():
+    recs = [run("vanilla_hdr", "standard", 0, 1.0), run("vanilla_hdr", "standard", 0, 50.0, synth="adc_bits=16"),
+            run("vanilla_hdr", "standard", 0, 0.0, gt="true")]
+    df = pd.DataFrame(recs)
+    assert default_runs(load_spec("synthetic_ablation"), df)["ate_rmse_cm"].tolist() == [1.0]
+    assert len(default_runs(load_spec("stressors"), df)) == 2  # it matches on scene.synth
+    assert len(default_runs(load_spec("gt_mapping"), df)) == 2  # it matches on use_gt_poses
+    res = build_table("synthetic_ablation", df)
+    assert next(e for e in res.entries if e.row.key == "r1_base").summary["ate_rmse_cm"] == 1.0
+
+
+def test_stressor_table_has_a_row_per_knob_set_and_a_plot(tmp_path):
+    recs = []
+    for s in HARD:
+        for knobs, ate in (("defaults", 8.0), ("sensor_noise=false", 3.0), ("adc_bits=16", 7.5)):
+            for m in ("baseline_ldr", "ours_hdr"):
+                recs.append(run(m, s, 0, ate if m == "baseline_ldr" else ate / 2, synth=knobs))
+    res = build_table("stressors", pd.DataFrame(recs))
+    keys = {(e.row.key, e.block.name) for e in res.entries}
+    assert ("no_sensor_noise", "MonoGS LDR") in keys and ("adc_16bit", "Ours HDR") in keys
+    assert ("no_motion_blur", "MonoGS LDR") not in keys  # no runs: omitted, not zero
+    written = write_table(res, tmp_path)
+    assert (tmp_path / "stressors.png") in written and (tmp_path / "stressors.png").stat().st_size > 5000
+    csv = pd.read_csv(tmp_path / "stressors.csv")
+    assert set(csv["method"]) == {"defaults", "no_sensor_noise", "adc_16bit"}
+    stats = pd.read_csv(tmp_path / "stressors.stats.csv")
+    row = stats[(stats.method == "no_sensor_noise") & (stats.metric == "ate_rmse_cm")]
+    assert row["diff_to_reference"].min() == pytest.approx(-5.0)  # against the all-on row of the same block
+
+
+def test_findings_say_what_is_missing():
+    lines = findings({}, pd.DataFrame())
+    assert any("no paired runs" in s and "+sweep=synthetic_ablation" in s for s in lines)
+    assert any("diagnose basin" in s for s in lines)
+
+
+def test_study_cli_errors_on_an_empty_store(tmp_path):
+    import mlflow
+
+    uri = f"sqlite:///{tmp_path}/m.db"
+    mlflow.MlflowClient(uri).create_experiment("rawslam")
+    from rawslam_exp.report.__main__ import main
+
+    assert main(["synthetic_study", "--tracking-uri", uri, "--out", str(tmp_path / "out")]) == 2
+
+
+def test_stressor_sweep_and_study_end_to_end_under_smoke(tmp_path):
+    """Two knob sets × two methods of the stressor sweep on one hard preset, a basin run, then the study."""
+    py = lambda *a: subprocess.run([sys.executable, *a], cwd=tmp_path, capture_output=True, text=True,  # noqa: E731
+                                   timeout=900)
+    sweep = py("-m", "rawslam_exp", "-m", "+sweep=stressors", "debug=smoke", "scene=synthetic/high_contrast",
+               "method=baseline_ldr,ours_hdr", "++scene.synth={},{sensor_noise:false}", "seeds=[0]",
+               "scene.synth_frames=8", "scene.max_frames=6")
+    assert sweep.returncode == 0, sweep.stdout[-3000:] + sweep.stderr[-3000:]
+    # the multirun callback rebuilt the sweep's tables, the plot included
+    built = tmp_path / "reports" / "out" / "stressors"
+    assert (built / "stressors.md").is_file() and (built / "stressors.png").is_file()
+    csv = pd.read_csv(built / "stressors.csv")
+    assert set(csv["method"]) == {"defaults", "no_sensor_noise"}
+    basin = py("-m", "rawslam_exp.diagnose", "basin", "synthetic/high_contrast", "--trials", "1", "--magnitudes",
+               "2", "--map-frames", "2", "debug=smoke", "scene.synth_frames=8")
+    assert basin.returncode == 0, basin.stdout[-3000:] + basin.stderr[-3000:]
+    rep = py("-m", "rawslam_exp.report", "synthetic_study", "--experiment", "rawslam-debug")
+    assert rep.returncode == 0, rep.stdout[-3000:] + rep.stderr[-3000:]
+    out = tmp_path / "reports" / "out" / "synthetic_study"
+    doc = (out / "synthetic_study.md").read_text()
+    assert "## Findings" in doc and "## Stressor sweep" in doc and "## Tracking basin" in doc
+    assert "+sweep=synthetic_ablation" in doc  # that section has no runs and says how to fill it
+    b = pd.read_csv(out / "basin.csv")
+    assert len(b) == 4 * 2 and set(b.t_cm) == {1.0, 2.0}  # quick grid: 4 settings × 2 offsets
+    assert (out / "basin_synthetic_high_contrast.png").is_file()
+    assert (out / "stressors.png").is_file() and (out / "comparisons.csv").is_file()
