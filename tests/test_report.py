@@ -19,7 +19,7 @@ from rawslam_exp.report import build_table, load_seed_runs, rebuild_for_sweep, r
 from rawslam_exp.report import render
 from rawslam_exp.report.__main__ import main as cli_main
 from rawslam_exp.report.aggregate import dense_ranks
-from rawslam_exp.report.spec import TABLES, load_spec
+from rawslam_exp.report.spec import PAPER_TABLES, TABLES, load_spec
 from rawslam_exp.report.stats import kendall_tau, paired_bootstrap, stats_frame
 
 from test_report_store import log_seed, make_store
@@ -284,7 +284,7 @@ def test_compare_published_columns_deltas_and_kendall(main_store, tmp_path):
 
 
 def test_published_values_match_spec_rows():
-    for t in TABLES:
+    for t in PAPER_TABLES:
         spec = load_spec(t)
         assert spec.published is not None and spec.published.is_file(), t
         if spec.layout == "dataset":

@@ -13,9 +13,12 @@ from typing import Any
 import yaml
 
 REPORTS_DIR = Path(__file__).resolve().parents[2] / "reports"
-TABLES = ("main", "tum", "across_models", "ablation", "ate_per_scene", "render_per_scene", "ablation_per_scene",
-          "mlp", "dataset", "stressors", "stressors_per_scene", "synthetic_ablation", "synthetic_ablation_per_scene",
-          "gt_mapping")
+#: the paper's tables (each with its published values) and the synthetic study's own (issue 9)
+PAPER_TABLES = ("main", "tum", "across_models", "ablation", "ate_per_scene", "render_per_scene",
+                "ablation_per_scene", "mlp", "dataset")
+STUDY_TABLES = ("stressors", "stressors_per_scene", "synthetic_ablation", "synthetic_ablation_per_scene",
+                "gt_mapping")
+TABLES = PAPER_TABLES + STUDY_TABLES
 ATE_METRICS = ("ate_rmse_cm", "ate_rmse_kf_cm", "ate_mean_cm")
 PALETTES = {  # rank 1, 2, 3 cell colours (paper, Experiments: HDR greens, LDR reds)
     "hdr": ("99E4B0", "d8fcdb", "fffbda"),
