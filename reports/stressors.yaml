@@ -32,3 +32,5 @@ rows:
      match: {scene.synth: "depth_holes=false,depth_noise=false,flying_pixels=false"}}
   - {key: no_lights_in_view, label: "- lights in view", match: {scene.synth: "lights_in_view=false"}}
   - {key: no_textureless_walls, label: "- textureless walls", match: {scene.synth: "textureless_walls=false"}}
+  - {key: gentle_motion, label: "- fast handheld motion (standard's)", section: true,
+     match: {scene.synth: "jitter_pos_m=0.004,jitter_rot_deg=0.35,look_wander_m=0.45,speed_mps=0.33"}}

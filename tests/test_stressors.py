@@ -2,7 +2,7 @@
 from rawslam_exp.config import compose
 
 
-def test_stressor_sweep_composes_to_96_jobs():
+def test_stressor_sweep_composes_to_108_jobs():
     cfg = compose(["+sweep=stressors"], return_hydra_config=True)
     params = cfg.hydra.sweeper.params
     n = 1
@@ -12,7 +12,7 @@ def test_stressor_sweep_composes_to_96_jobs():
 
     knobs = OverridesParser.create().parse_override(f"scene.synth={params['++scene.synth']}")
     n *= len(list(knobs.sweep_iterator()))
-    assert n == 96
+    assert n == 108
     assert cfg.sweep_name == "stressors"
 
 
@@ -29,3 +29,18 @@ def test_synth_knobs_reach_the_generator(tmp_path, monkeypatch):
 
     params = json.loads((quiet.path / "synth_params.json").read_text())["params"]
     assert params["sensor_noise"] is False
+
+
+def test_every_stressor_knob_set_has_a_table_row():
+    """The table's rows match the sweep's knob sets as the runs record them (app.synth_knobs)."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from omegaconf import OmegaConf
+
+    from rawslam_exp.app import synth_knobs
+    from rawslam_exp.report.spec import load_spec
+
+    params = compose(["+sweep=stressors"], return_hydra_config=True).hydra.sweeper.params
+    sets = OverridesParser.create().parse_override(f"scene.synth={params['++scene.synth']}").sweep_iterator()
+    recorded = {synth_knobs(OmegaConf.create({"scene": {"synth": s}})) for s in sets}
+    rows = {r.match["scene.synth"] for r in load_spec("stressors").rows}
+    assert recorded == rows and "defaults" in rows

@@ -190,6 +190,15 @@ def _preset(name: str, **kw) -> SynthParams:
     return SynthParams(preset=name, **kw)
 
 
+#: Camera motion of the hard presets (issue 9 calibration): a brisk handheld walk, ~2.7 cm and up to ~2° per
+#: frame at 30 fps, with a gaze that sweeps off the table towards the walls and the window. The paper's RawSLAM
+#: sequences are handheld with large inter-frame motion; with `standard`'s gentle 1.1 cm / 0.4° per frame the
+#: MonoGS LDR baseline tracked every hard preset to < 0.7 cm over 100 frames even with a harsher sensor (read
+#: noise 3 e⁻, 2000 e⁻ well, 10-bit ADC: 0.76 cm on dark_candles), i.e. the presets told no configuration apart.
+#: Motion acts on the scene, before the sensor: the HDR and LDR streams still come from one decode.
+FAST_HANDHELD = dict(speed_mps=0.8, jitter_rot_deg=1.5, jitter_pos_m=0.01, look_wander_m=0.8)
+
+
 #: The four presets (README dataset section documents why each default is what it is).
 PRESETS: dict[str, SynthParams] = {
     # Even light: two ceiling panels, a moderate overcast window and a strong indirect term; nothing clips
@@ -199,18 +208,21 @@ PRESETS: dict[str, SynthParams] = {
     # past the white level; the rest of the room is lit by the window only, with little indirect light
     # (ambient 0.006), so the AE (metering the clipped mean) leaves the shade deep.
     "sunlit_window": _preset(
-        "sunlit_window", ambient=0.006, ceiling_panels=0, window_radiance=25.0, sun_irradiance=400.0),
+        "sunlit_window", ambient=0.006, ceiling_panels=0, window_radiance=25.0, sun_irradiance=400.0,
+        **FAST_HANDHELD),
     # A dark room lit by four candles on the table (small point lights, visible flames, inverse-square
     # fall-off, hard shadows) and a faint indirect term: the shade holds a few electrons per pixel, so shot
     # and read noise dominate the shadows.
     "dark_candles": _preset(
-        "dark_candles", ambient=0.05, ceiling_panels=0, window_radiance=0.02, n_candles=4, candle_intensity=3.0),
+        "dark_candles", ambient=0.05, ceiling_panels=0, window_radiance=0.02, n_candles=4, candle_intensity=3.0,
+        **FAST_HANDHELD),
     # Two bare bulbs on the table with hard shadows and little fill light (ambient 0.03); the camera
     # exposes for the scene a stop brighter than 18 % grey (ae_target 0.3), so lit faces clip while shadows
     # stay deep: hard light–shadow edges across textured objects.
+    # The three hard presets also share FAST_HANDHELD camera motion (above).
     "high_contrast": _preset(
         "high_contrast", ambient=0.03, ceiling_panels=0, window_radiance=0.3, n_lamps=2, lamp_intensity=8.0,
-        ae_target=0.3),
+        ae_target=0.3, **FAST_HANDHELD),
 }
 
 
