@@ -136,3 +136,16 @@ def test_stressor_sweep_and_study_end_to_end_under_smoke(tmp_path):
     assert len(b) == 4 * 2 and set(b.t_cm) == {1.0, 2.0}  # quick grid: 4 settings × 2 offsets
     assert (out / "basin_synthetic_high_contrast.png").is_file()
     assert (out / "stressors.png").is_file() and (out / "comparisons.csv").is_file()
+
+
+def test_calibration_verdicts_follow_the_thresholds():
+    from rawslam_exp.report.study import calibration
+
+    easy = [run("baseline_ldr", s, 0, 1.0) for s in HARD] + [run(m, "standard", 0, 0.5) for m in SWITCHES]
+    lines = calibration(build_table("synthetic_ablation", pd.DataFrame(easy)))
+    assert "NOT met" in lines[0] and "(met)" in lines[1]
+    hard = [run("baseline_ldr", "dark_candles", 0, 7.0), run("baseline_ldr", "sunlit_window", 0, 1.0),
+            run("vanilla_hdr", "standard", 0, 2.5), run("ours_hdr", "standard", 0, 0.4)]
+    lines = calibration(build_table("synthetic_ablation", pd.DataFrame(hard)))
+    assert "not trivial on dark_candles" in lines[0]
+    assert "r1_base (HDR)" in lines[1] and "NOT met" in lines[1]

@@ -35,6 +35,8 @@ FILL = {  # the command that fills each section
     "basin": "python -m rawslam_exp.diagnose basin synthetic/high_contrast",
 }
 DEFAULT_DIAGNOSE_EXPERIMENT = "rawslam-diagnose"
+CALIB_HARD_CM = 5.0  # issue 9: the LDR baseline's mean ATE above this (or a failure) on some hard preset
+CALIB_STANDARD_CM = 2.0  # ... while every configuration stays below this on standard
 
 
 @dataclass
@@ -163,10 +165,42 @@ def _entry(res: TableResult | None, row: str, block: str) -> Entry | None:
     return next((e for e in res.entries if e.row.key == row and e.block.name == block), None)
 
 
+def calibration(res: TableResult | None) -> list[str]:
+    """Issue 9, point 2: the MonoGS LDR baseline must not trivially succeed on the hard presets (mean ATE > 5 cm
+    or a failure on at least one), while every configuration stays < 2 cm on ``standard``."""
+    if res is None:
+        return ["calibration: no ablation runs on the synthetic presets."]
+    out = []
+    base = _entry(res, "r1_base", "LDR")
+    if base is not None:
+        ps = base.per_scene
+        hard = {s: ps.loc[s] for s in HARD_PRESETS if s in ps.index and ps.at[s, "state"] != "missing"}
+        if hard:
+            hit = [s for s, r in hard.items() if r["state"] == "FAIL" or r["n_failed_runs"] > 0
+                   or r["ate_rmse_cm"] > CALIB_HARD_CM]
+            desc = ", ".join(f"{s} {'FAIL' if r['state'] == 'FAIL' else _fmt(r['ate_rmse_cm']).lstrip('+') + ' cm'}"
+                             + (f" ({int(r['n_failed_runs'])} failed runs)" if r["n_failed_runs"] else "")
+                             for s, r in hard.items())
+            out.append(f"calibration, hard presets: MonoGS LDR baseline {desc}: "
+                       + (f"not trivial on {', '.join(hit)} (meets > {CALIB_HARD_CM:g} cm or a failure)." if hit
+                          else f"succeeds everywhere (every mean ≤ {CALIB_HARD_CM:g} cm): NOT met."))
+    std = [(e.row.key, e.block.name, e.per_scene.loc["standard"]) for e in res.entries
+           if "standard" in e.per_scene.index and e.per_scene.at["standard", "state"] != "missing"]
+    if std:
+        worst = max(std, key=lambda t: (t[2]["state"] == "FAIL", t[2]["ate_rmse_cm"]))
+        bad = [f"{k} ({b})" for k, b, r in std if r["state"] == "FAIL" or not r["ate_rmse_cm"] < CALIB_STANDARD_CM]
+        out.append(f"calibration, standard: {len(std)} configurations, worst {worst[0]} ({worst[1]}) "
+                   f"{_fmt(worst[2]['ate_rmse_cm']).lstrip('+')} cm: "
+                   + (f"every one < {CALIB_STANDARD_CM:g} cm (met)." if not bad else
+                      f"{', '.join(bad)} at or above {CALIB_STANDARD_CM:g} cm: NOT met."))
+    return out
+
+
 def findings(tables: dict[str, TableResult], basin: pd.DataFrame) -> list[str]:
     """The questions of issue 9, answered from the records (or said to be unanswered)."""
     out = []
     abl = tables.get("synthetic_ablation")
+    out += calibration(abl)
     hard = [s for s in HARD_PRESETS if abl is not None and s in abl.scenes]
     c = compare(abl, "r8_full", "r1_base", "ate_rmse_cm", hard, block="HDR") if abl and hard else None
     if c is not None and c.n_pairs:
