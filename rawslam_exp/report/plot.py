@@ -28,8 +28,10 @@ def plot_table(res: TableResult, path: Path | str) -> Path | None:
     for ax, m in zip(axes[:, 0], metrics):
         blocks = [b for b in res.spec.blocks if m in b.columns]
         width = 0.8 / max(len(blocks), 1)
+        values = []
         for j, b in enumerate(blocks):
-            colour = BLOCK_COLOURS[j % len(BLOCK_COLOURS)]
+            # a block keeps its colour across panels
+            colour = BLOCK_COLOURS[res.spec.blocks.index(b) % len(BLOCK_COLOURS)]
             for i, r in enumerate(rows):
                 e = next((e for e in res.entries if e.row.key == r.key and e.block.name == b.name), None)
                 if e is None:
@@ -40,15 +42,18 @@ def plot_table(res: TableResult, path: Path | str) -> Path | None:
                     ax.bar(x, v, width * 0.9, color=colour, alpha=0.75, label=b.name if i == 0 else None)
                 ok = e.per_scene[e.per_scene["state"] == OK][m].dropna()
                 ax.plot([x] * len(ok), ok.values, "k.", ms=3)
+                values += list(ok.values)
                 if (e.per_scene["state"] == FAIL).any():
                     ax.annotate("F", (x, 0), ha="center", va="bottom", color="red", fontsize=8, weight="bold")
         met = res.metrics[m]
+        if met.better == "higher" and values:  # dB-like scores: the differences, not the distance from 0
+            ax.set_ylim(max(0.0, min(values) - 2.0), max(values) + 1.0)
         ax.set_ylabel(f"{met.label} {met.arrow}")
         ax.set_xticks(range(len(rows)))
         ax.set_xticklabels([r.label for r in rows], rotation=20, ha="right", fontsize=8)
         ax.grid(axis="y", alpha=0.3)
         ax.legend(fontsize=7, ncol=len(blocks))
-    fig.suptitle(res.spec.title + (f"  ({', '.join(res.scenes)})" if res.scenes else ""), fontsize=9)
+    fig.suptitle(res.spec.title + (f"\n({', '.join(res.scenes)})" if res.scenes else ""), fontsize=9)
     fig.tight_layout()
     path = Path(path)
     fig.savefig(path, dpi=130)
