@@ -149,3 +149,15 @@ def test_calibration_verdicts_follow_the_thresholds():
     lines = calibration(build_table("synthetic_ablation", pd.DataFrame(hard)))
     assert "not trivial on dark_candles" in lines[0]
     assert "r1_base (HDR)" in lines[1] and "NOT met" in lines[1]
+
+
+def test_a_cell_keeps_the_latest_run_of_each_scene_and_seed():
+    """An edited preset keeps its name: its new runs replace, not join, the old ones in a table cell."""
+    old = {**run("baseline_ldr", "high_contrast", 0, 0.3), "start_time": 1, "run_id": "old"}
+    new = {**run("baseline_ldr", "high_contrast", 0, 5.4), "start_time": 2, "run_id": "new"}
+    other_seed = {**run("baseline_ldr", "high_contrast", 1, 5.0), "start_time": 0, "run_id": "s1"}
+    res = build_table("synthetic_ablation", pd.DataFrame([new, old, other_seed]))
+    e = next(x for x in res.entries if x.row.key == "r1_base" and x.block.name == "LDR")
+    assert sorted(e.runs["run_id"]) == ["new", "s1"]
+    assert e.summary["ate_rmse_cm"] == pytest.approx(5.2)
+    assert any("older run" in n for n in res.notes)

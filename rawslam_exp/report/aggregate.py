@@ -175,6 +175,17 @@ def default_runs(spec: TableSpec, runs: pd.DataFrame) -> pd.DataFrame:
     return runs
 
 
+def latest_per_scene_seed(runs: pd.DataFrame) -> tuple[pd.DataFrame, int]:
+    """One run per (scene, seed) of a cell: the latest. Runs of other configurations can match one row (an edited
+    preset, another frame count); averaging them would mix different scene data under one name. Returns the
+    kept runs and how many were left out."""
+    if runs.empty or "seed" not in runs.columns:
+        return runs, 0
+    order = runs.sort_values("start_time", kind="stable") if "start_time" in runs.columns else runs
+    kept = order.drop_duplicates(["scene", "seed"], keep="last")
+    return kept.loc[[i for i in runs.index if i in kept.index]], len(runs) - len(kept)
+
+
 def aggregate(spec: TableSpec, runs: pd.DataFrame, metrics: dict[str, Metric]) -> TableResult:
     """Every (row, block) of ``spec`` filled from ``runs``; entries with no runs on the table's scenes are left
     out (rows with no runs are omitted, not an error)."""
@@ -187,11 +198,14 @@ def aggregate(spec: TableSpec, runs: pd.DataFrame, metrics: dict[str, Metric]) -
     pool = pd.concat([r for *_, r in matched]) if matched else runs.iloc[0:0]
     dataset, scenes, notes = choose_scenes(spec, pool)
     entries = []
+    superseded = 0
     for row, block, m, r in matched:
         if dataset is not None:
             r = r[(r["dataset"].astype(str) == dataset) & r["scene"].isin(scenes)]
         if r.empty:
             continue
+        r, dropped = latest_per_scene_seed(r)
+        superseded += dropped
         cols = [c for c in block.columns if row.columns is None or c in row.columns]
         ps = _per_scene(r, scenes, cols)
         e = Entry(row=row, block=block, columns=cols, bitdepth=_bitdepth(m), palette=spec.palette(block, row),
@@ -202,6 +216,8 @@ def aggregate(spec: TableSpec, runs: pd.DataFrame, metrics: dict[str, Metric]) -
     for e in entries:
         e.common = {c: _mean_over(e.per_scene, c, common) for c in e.columns}
     _rank(entries, metrics, scenes)
+    if superseded:
+        notes.append(f"{superseded} older run(s) of a cell's scene and seed left out (the latest kept)")
     if entries:
         no_runs = [s for s in scenes if all(e.per_scene.at[s, "state"] == MISSING for e in entries)]
         if no_runs:
