@@ -196,6 +196,9 @@ def _preset(name: str, **kw) -> SynthParams:
 #: MonoGS LDR baseline tracked every hard preset to < 0.7 cm over 100 frames even with a harsher sensor (read
 #: noise 3 e⁻, 2000 e⁻ well, 10-bit ADC: 0.76 cm on dark_candles), i.e. the presets told no configuration apart.
 #: Motion acts on the scene, before the sensor: the HDR and LDR streams still come from one decode.
+#: Measured with it (300 frames, 160×90, seed 0): baseline_ldr 2.56 cm on sunlit_window, 0.87 on dark_candles,
+#: 5.36 on high_contrast (> 5 cm); standard (gentle walk) stays < 1 cm for baseline_ldr / vanilla_hdr / ours_ldr /
+#: ours_hdr (0.58 / 0.96 / 0.81 / 0.78). A stronger walk (1.0 m/s, 2° tremor) gave sunlit_window only 2.77 cm.
 FAST_HANDHELD = dict(speed_mps=0.8, jitter_rot_deg=1.5, jitter_pos_m=0.01, look_wander_m=0.8)
 
 
