@@ -165,6 +165,16 @@ def _entry(res: TableResult | None, row: str, block: str) -> Entry | None:
     return next((e for e in res.entries if e.row.key == row and e.block.name == block), None)
 
 
+def _frames(*entries: Entry) -> str:
+    """' (N frames)' from the runs' ``n_frames`` metric: a verdict on a 60-frame excerpt is not the calibration."""
+    vals = pd.concat([e.runs["n_frames"] for e in entries if "n_frames" in e.runs.columns]).dropna() \
+        if any("n_frames" in e.runs.columns for e in entries) else pd.Series(dtype=float)
+    if vals.empty:
+        return ""
+    lo, hi = int(vals.min()), int(vals.max())
+    return f" ({lo} frames)" if lo == hi else f" ({lo}–{hi} frames)"
+
+
 def calibration(res: TableResult | None) -> list[str]:
     """Issue 9, point 2: the MonoGS LDR baseline must not trivially succeed on the hard presets (mean ATE > 5 cm
     or a failure on at least one), while every configuration stays < 2 cm on ``standard``."""
@@ -181,7 +191,7 @@ def calibration(res: TableResult | None) -> list[str]:
             desc = ", ".join(f"{s} {'FAIL' if r['state'] == 'FAIL' else _fmt(r['ate_rmse_cm']).lstrip('+') + ' cm'}"
                              + (f" ({int(r['n_failed_runs'])} failed runs)" if r["n_failed_runs"] else "")
                              for s, r in hard.items())
-            out.append(f"calibration, hard presets: MonoGS LDR baseline {desc}: "
+            out.append(f"calibration, hard presets{_frames(base)}: MonoGS LDR baseline {desc}: "
                        + (f"not trivial on {', '.join(hit)} (meets > {CALIB_HARD_CM:g} cm or a failure)." if hit
                           else f"succeeds everywhere (every mean ≤ {CALIB_HARD_CM:g} cm): NOT met."))
     std = [(e.row.key, e.block.name, e.per_scene.loc["standard"]) for e in res.entries
@@ -189,7 +199,7 @@ def calibration(res: TableResult | None) -> list[str]:
     if std:
         worst = max(std, key=lambda t: (t[2]["state"] == "FAIL", t[2]["ate_rmse_cm"]))
         bad = [f"{k} ({b})" for k, b, r in std if r["state"] == "FAIL" or not r["ate_rmse_cm"] < CALIB_STANDARD_CM]
-        out.append(f"calibration, standard: {len(std)} configurations, worst {worst[0]} ({worst[1]}) "
+        out.append(f"calibration, standard{_frames(*[e for e in res.entries])}: {len(std)} configurations, worst {worst[0]} ({worst[1]}) "
                    f"{_fmt(worst[2]['ate_rmse_cm']).lstrip('+')} cm: "
                    + (f"every one < {CALIB_STANDARD_CM:g} cm (met)." if not bad else
                       f"{', '.join(bad)} at or above {CALIB_STANDARD_CM:g} cm: NOT met."))
