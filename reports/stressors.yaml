@@ -13,6 +13,8 @@ fallback_datasets: []
 sweeps: [stressors]
 reference: defaults
 plot: [ate_rmse_cm, psnr_mu, psnr]
+# a row whose runs cover fewer presets than another (a partial sweep) gets its mean over the presets all have
+common_subset: [ate_rmse_cm, psnr_mu]
 blocks:
   - {name: MonoGS LDR, palette: ldr, columns: [ate_rmse_cm, psnr],
      match: {backbone: monogs, bitdepth: "8", loss: l1, param: linear, weighting: none, ssim_term: "true"}}
