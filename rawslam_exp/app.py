@@ -115,8 +115,8 @@ def synth_knobs(cfg: DictConfig) -> str:
     """The generator knobs a synthetic scene was made with beyond its preset (``scene.synth``), as sorted
     ``key=value`` pairs, or ``defaults``: the stressor table's rows (a knob variant keeps its preset's scene name)."""
     knobs = OmegaConf.select(cfg, "scene.synth", default=None) or {}
-    if hasattr(knobs, "items"):
-        knobs = OmegaConf.to_container(knobs, resolve=True) if isinstance(knobs, DictConfig) else dict(knobs)
+    if isinstance(knobs, DictConfig):
+        knobs = OmegaConf.to_container(knobs, resolve=True)
     return ",".join(f"{k}={_s(v)}" for k, v in sorted(knobs.items())) or "defaults"
 
 

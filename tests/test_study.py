@@ -94,6 +94,15 @@ def test_stressor_table_has_a_row_per_knob_set_and_a_plot(tmp_path):
     assert row["diff_to_reference"].min() == pytest.approx(-5.0)  # against the all-on row of the same block
 
 
+def test_calibration_counts_frames_of_its_own_scenes_only():
+    from rawslam_exp.report.study import calibration
+
+    recs = [{**run("baseline_ldr", "high_contrast", 0, 6.0), "n_frames": 300.0},
+            {**run("baseline_ldr", "standard", 0, 0.5), "n_frames": 60.0}]
+    hard, std = calibration(build_table("synthetic_ablation", pd.DataFrame(recs)))
+    assert "(300 frames)" in hard and "(60 frames)" in std
+
+
 def test_findings_say_what_is_missing():
     lines = findings({}, pd.DataFrame())
     assert any("no paired runs" in s and "+sweep=synthetic_ablation" in s for s in lines)
@@ -149,6 +158,10 @@ def test_calibration_verdicts_follow_the_thresholds():
     lines = calibration(build_table("synthetic_ablation", pd.DataFrame(hard)))
     assert "not trivial on dark_candles" in lines[0]
     assert "r1_base (HDR)" in lines[1] and "NOT met" in lines[1]
+    # one failed seed on standard breaks "< 2 cm for every configuration" even when the other seed is fine
+    failed_seed = [run("ours_hdr", "standard", 0, 0.4), run("ours_hdr", "standard", 1, 0.0, status="failed")]
+    lines = calibration(build_table("synthetic_ablation", pd.DataFrame(failed_seed)))
+    assert "r8_full (HDR)" in lines[-1] and "NOT met" in lines[-1]
 
 
 def test_a_cell_keeps_the_latest_run_of_each_scene_and_seed():

@@ -183,7 +183,7 @@ def latest_per_scene_seed(runs: pd.DataFrame) -> tuple[pd.DataFrame, int]:
         return runs, 0
     order = runs.sort_values("start_time", kind="stable") if "start_time" in runs.columns else runs
     kept = order.drop_duplicates(["scene", "seed"], keep="last")
-    return kept.loc[[i for i in runs.index if i in kept.index]], len(runs) - len(kept)
+    return runs[runs.index.isin(kept.index)], len(runs) - len(kept)
 
 
 def aggregate(spec: TableSpec, runs: pd.DataFrame, metrics: dict[str, Metric]) -> TableResult:

@@ -112,6 +112,8 @@ def all_comparisons(res: TableResult, scenes: list[str] | None = None) -> list[C
 def basin_frame(uri: str, experiment: str) -> pd.DataFrame:
     """The ``diagnose basin`` runs: one line per (scene, setting, offset) with the success rate and the mean
     iterations; the latest run of a (scene, setting) wins. Empty when the experiment has none."""
+    from rawslam_exp.diagnose.basin import setting_name
+
     client = client_for(uri)
     exp = client.get_experiment_by_name(experiment)
     if exp is None:
@@ -121,7 +123,7 @@ def basin_frame(uri: str, experiment: str) -> pd.DataFrame:
     seen, rows = set(), []
     for run in runs:
         p = run.data.params
-        setting = f"{p.get('loss')}-{p.get('param')}-{p.get('weighting')}-ssim_{p.get('ssim_term')}-{p.get('bitdepth')}bit"
+        setting = setting_name(p)
         key = (p.get("scene"), setting)
         if key in seen:
             continue
@@ -165,10 +167,11 @@ def _entry(res: TableResult | None, row: str, block: str) -> Entry | None:
     return next((e for e in res.entries if e.row.key == row and e.block.name == block), None)
 
 
-def _frames(*entries: Entry) -> str:
-    """' (N frames)' from the runs' ``n_frames`` metric: a verdict on a 60-frame excerpt is not the calibration."""
-    vals = pd.concat([e.runs["n_frames"] for e in entries if "n_frames" in e.runs.columns]).dropna() \
-        if any("n_frames" in e.runs.columns for e in entries) else pd.Series(dtype=float)
+def _frames(entries: list[Entry], scenes) -> str:
+    """' (N frames)' from the ``n_frames`` metric of the runs on ``scenes``: a verdict on a 60-frame excerpt is
+    not the calibration."""
+    vals = [e.runs.loc[e.runs["scene"].isin(list(scenes)), "n_frames"] for e in entries if "n_frames" in e.runs]
+    vals = pd.concat(vals).dropna() if vals else pd.Series(dtype=float)
     if vals.empty:
         return ""
     lo, hi = int(vals.min()), int(vals.max())
@@ -191,18 +194,22 @@ def calibration(res: TableResult | None) -> list[str]:
             desc = ", ".join(f"{s} {'FAIL' if r['state'] == 'FAIL' else _fmt(r['ate_rmse_cm']).lstrip('+') + ' cm'}"
                              + (f" ({int(r['n_failed_runs'])} failed runs)" if r["n_failed_runs"] else "")
                              for s, r in hard.items())
-            out.append(f"calibration, hard presets{_frames(base)}: MonoGS LDR baseline {desc}: "
+            out.append(f"calibration, hard presets{_frames([base], hard)}: MonoGS LDR baseline {desc}: "
                        + (f"not trivial on {', '.join(hit)} (meets > {CALIB_HARD_CM:g} cm or a failure)." if hit
                           else f"succeeds everywhere (every mean ≤ {CALIB_HARD_CM:g} cm): NOT met."))
-    std = [(e.row.key, e.block.name, e.per_scene.loc["standard"]) for e in res.entries
-           if "standard" in e.per_scene.index and e.per_scene.at["standard", "state"] != "missing"]
+    on_standard = [e for e in res.entries
+                   if "standard" in e.per_scene.index and e.per_scene.at["standard", "state"] != "missing"]
+    std = [(e.row.key, e.block.name, e.per_scene.loc["standard"]) for e in on_standard]
     if std:
         worst = max(std, key=lambda t: (t[2]["state"] == "FAIL", t[2]["ate_rmse_cm"]))
-        bad = [f"{k} ({b})" for k, b, r in std if r["state"] == "FAIL" or not r["ate_rmse_cm"] < CALIB_STANDARD_CM]
-        out.append(f"calibration, standard{_frames(*[e for e in res.entries])}: {len(std)} configurations, worst {worst[0]} ({worst[1]}) "
+        # a failed seed is not "< 2 cm" either, even when the other seeds' mean is
+        bad = [f"{k} ({b})" for k, b, r in std
+               if r["state"] == "FAIL" or r["n_failed_runs"] > 0 or not r["ate_rmse_cm"] < CALIB_STANDARD_CM]
+        out.append(f"calibration, standard{_frames(on_standard, ['standard'])}: {len(std)} configurations, "
+                   f"worst {worst[0]} ({worst[1]}) "
                    f"{_fmt(worst[2]['ate_rmse_cm']).lstrip('+')} cm: "
                    + (f"every one < {CALIB_STANDARD_CM:g} cm (met)." if not bad else
-                      f"{', '.join(bad)} at or above {CALIB_STANDARD_CM:g} cm: NOT met."))
+                      f"{', '.join(bad)} at or above {CALIB_STANDARD_CM:g} cm or with a failed seed: NOT met."))
     return out
 
 
@@ -229,7 +236,7 @@ def findings(tables: dict[str, TableResult], basin: pd.DataFrame) -> list[str]:
             out.append(f"log vs linear PSNR-µ ({name}): no paired runs.")
     if abl is not None and abl.kendall is not None and len(abl.kendall):
         for _, k in abl.kendall.iterrows():
-            if k["metric"] == "ate_rmse_cm" and k["n_rows"] >= 2:
+            if k["metric"] == "ate_rmse_cm" and k["n_rows"] >= 3:  # over 2 rows tau is ±1 by construction
                 out.append(f"Kendall τ of the {k['block']} ablation ordering by ATE against the paper's: "
                            f"{k['kendall_tau']:.2f} over {int(k['n_rows'])} rows.")
     if len(basin):
