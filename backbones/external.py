@@ -59,7 +59,7 @@ from omegaconf import OmegaConf
 
 from backbones import Backbone, BackboneResult
 from rawslam_exp.data.frame import Frame
-from rawslam_exp.data.poses import read_tum_trajectory
+from rawslam_exp.data.poses import nearest_timestamps, read_tum_trajectory
 
 STDERR_TAIL = 2000  # characters of the outside system's stderr quoted in a failure message
 
@@ -70,18 +70,8 @@ class ExternalSystemError(RuntimeError):
 
 def match_timestamps(query: np.ndarray, ref: np.ndarray, tol: float) -> np.ndarray:
     """For each query timestamp the index of the nearest ``ref`` timestamp within ``tol`` s, else -1."""
-    ref = np.asarray(ref, dtype=np.float64)
-    query = np.asarray(query, dtype=np.float64)
-    if len(ref) == 0:
-        return np.full(len(query), -1, dtype=np.int64)
-    order = np.argsort(ref)
-    rs = ref[order]
-    pos = np.clip(np.searchsorted(rs, query), 1, max(1, len(rs) - 1))
-    cand = np.stack([pos - 1, np.minimum(pos, len(rs) - 1)], axis=1)
-    dist = np.abs(rs[cand] - query[:, None])
-    pick = cand[np.arange(len(query)), np.argmin(dist, axis=1)]
-    ok = dist.min(axis=1) <= tol
-    return np.where(ok, order[pick], -1)
+    idx, dist = nearest_timestamps(query, ref)
+    return np.where(dist <= tol, idx, -1)
 
 
 def read_render(color_path: Path, depth_path: Path, width: int, height: int, depth_scale: float

@@ -15,7 +15,7 @@ defaults:
 hydra:
   callbacks:
     rawslam:  # creates the MLflow experiment once per multirun, warms the kernels, rebuilds the sweep's tables
-      _target_: rawslam_exp.records.callbacks.RawslamCallback
+      _target_: rawslam_exp.report.callback.RawslamCallback
   job:
     chdir: false  # relative paths and sqlite:///mlflow.db resolve against the launch directory
   run:

@@ -4,7 +4,8 @@ import sys
 import hydra
 from omegaconf import DictConfig
 
-from rawslam_exp.config import normalize_overrides, register_configs
+from rawslam_exp.compose import register_configs
+from rawslam_exp.config import normalize_overrides
 
 register_configs()
 

@@ -10,7 +10,6 @@ from __future__ import annotations
 import multiprocessing as mp
 import signal
 import time
-from enum import Enum
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +19,7 @@ from rich.table import Table
 from rich.tree import Tree
 
 from rawslam_exp.config import CONF_DIR, alpha_threshold_for_bits
+from rawslam_exp.config import choice_str
 from rawslam_exp.console import console
 
 #: switch → config key, in the order of the method table (reports recognise rows by these params)
@@ -27,14 +27,6 @@ SWITCHES = {"backbone": "backbone.name", "loss": "loss.name", "param": "param.na
             "weighting": "weighting.name", "bitdepth": "bitdepth.bits", "ssim_term": "ssim_term"}
 #: the URI a ``fault=server_down`` seed logs to: a port nothing listens on
 DEAD_TRACKING_URI = "http://127.0.0.1:9"
-
-
-def _s(value) -> str:
-    if isinstance(value, Enum):
-        return value.value
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    return str(value)
 
 
 def config_tree(cfg: DictConfig) -> Tree:
@@ -46,7 +38,7 @@ def config_tree(cfg: DictConfig) -> Tree:
             if OmegaConf.is_dict(value):
                 add(value, branch.add(f"[cyan]{key}[/cyan]"))
             else:
-                branch.add(f"[cyan]{key}[/cyan]: {_s(value)}")
+                branch.add(f"[cyan]{key}[/cyan]: {choice_str(value)}")
 
     add(cfg, tree)
     return tree
@@ -85,7 +77,7 @@ def preset_switches(name: str) -> dict[str, str] | None:
                 if group in SWITCHES:
                     out[group] = str(value)
     if "ssim_term" in data:
-        out["ssim_term"] = _s(bool(data["ssim_term"]))
+        out["ssim_term"] = choice_str(bool(data["ssim_term"]))
     return out
 
 
@@ -96,7 +88,7 @@ def recorded_method(cfg: DictConfig) -> str:
     if switches is None:
         return "custom"
     for key, value in switches.items():
-        if _s(OmegaConf.select(cfg, SWITCHES[key])) != value:
+        if choice_str(OmegaConf.select(cfg, SWITCHES[key])) != value:
             return "custom"
     return str(cfg.method)
 
@@ -106,9 +98,9 @@ def _flatten(prefix: str, node: Any, out: dict[str, str]) -> None:
         for k, v in node.items():
             _flatten(f"{prefix}.{k}", v, out)
     elif isinstance(node, list):
-        out[prefix] = ",".join(_s(v) for v in node)
+        out[prefix] = ",".join(choice_str(v) for v in node)
     else:
-        out[prefix] = _s(node)
+        out[prefix] = choice_str(node)
 
 
 def synth_knobs(cfg: DictConfig) -> str:
@@ -117,21 +109,21 @@ def synth_knobs(cfg: DictConfig) -> str:
     knobs = OmegaConf.select(cfg, "scene.synth", default=None) or {}
     if isinstance(knobs, DictConfig):
         knobs = OmegaConf.to_container(knobs, resolve=True)
-    return ",".join(f"{k}={_s(v)}" for k, v in sorted(knobs.items())) or "defaults"
+    return ",".join(f"{k}={choice_str(v)}" for k, v in sorted(knobs.items())) or "defaults"
 
 
 def contract_params(cfg: DictConfig, *, config_hash: str, scene) -> dict[str, str]:
     """The MLflow record's params (DESIGN.md), all strings, plus the backbone's hyperparameters flattened."""
     params = {
-        "backbone": _s(cfg.backbone.name), "dataset": _s(scene.dataset), "scene": _s(scene.name),
-        "bitdepth": _s(cfg.bitdepth.bits), "loss": _s(cfg.loss.name), "param": _s(cfg.param.name),
-        "weighting": _s(cfg.weighting.name), "ssim_term": _s(bool(cfg.ssim_term)), "method": recorded_method(cfg),
+        "backbone": choice_str(cfg.backbone.name), "dataset": choice_str(scene.dataset), "scene": choice_str(scene.name),
+        "bitdepth": choice_str(cfg.bitdepth.bits), "loss": choice_str(cfg.loss.name), "param": choice_str(cfg.param.name),
+        "weighting": choice_str(cfg.weighting.name), "ssim_term": choice_str(bool(cfg.ssim_term)), "method": recorded_method(cfg),
         "config_hash": config_hash, "alpha_threshold": repr(float(cfg.bitdepth.alpha_threshold)),
-        "rgb_boundary_threshold": _s(cfg.weighting.rgb_boundary_threshold),
-        "edge_threshold": _s(cfg.weighting.edge_threshold), "engine.width": _s(scene.width),
-        "engine.height": _s(scene.height), "engine.rasterizer": _s(cfg.engine.rasterizer),
-        "engine.device": _s(cfg.engine.device), "eval.color_refinement_iters": _s(cfg.eval.color_refinement_iters),
-        "n_frames_stream": _s(len(scene.frames)),
+        "rgb_boundary_threshold": choice_str(cfg.weighting.rgb_boundary_threshold),
+        "edge_threshold": choice_str(cfg.weighting.edge_threshold), "engine.width": choice_str(scene.width),
+        "engine.height": choice_str(scene.height), "engine.rasterizer": choice_str(cfg.engine.rasterizer),
+        "engine.device": choice_str(cfg.engine.device), "eval.color_refinement_iters": choice_str(cfg.eval.color_refinement_iters),
+        "n_frames_stream": choice_str(len(scene.frames)),
         "scene.synth": synth_knobs(cfg),
     }
     bb = OmegaConf.to_container(cfg.backbone, resolve=True, enum_to_str=True)
@@ -145,7 +137,7 @@ def _hydra_context() -> tuple[Path | None, dict[str, str]]:
         from hydra.core.hydra_config import HydraConfig
 
         hc = HydraConfig.get()
-        return Path(hc.runtime.output_dir), {k: _s(v) for k, v in hc.runtime.choices.items() if v is not None}
+        return Path(hc.runtime.output_dir), {k: choice_str(v) for k, v in hc.runtime.choices.items() if v is not None}
     except Exception:  # composed outside a Hydra app (tests, notebooks)
         return None, {}
 
@@ -171,7 +163,9 @@ def _exit_reason(exitcode: int | None) -> str:
 
 def run_job(cfg: DictConfig, *, job_dir: str | Path | None = None, progress: bool = True) -> list[dict]:
     """Run every seed of one configuration; returns one summary dict per seed."""
-    from rawslam_exp.records import mlflow_store as store
+    from rawslam_exp.records.mlflow_client import RecordError, get_or_create_experiment, normalize_uri
+    from rawslam_exp.records.parent_runs import get_or_create_parent, update_parent
+    from rawslam_exp.records.seed_log import find_finished_seed, log_seed_dir
     from rawslam_exp.records.hashing import code_version, config_hash
     from rawslam_exp.records.rundir import read_json, read_status, utc_now, write_json, write_status
     from rawslam_exp.runner import open_configured_scene
@@ -192,15 +186,15 @@ def run_job(cfg: DictConfig, *, job_dir: str | Path | None = None, progress: boo
             "rawslam.code_version": code, "rawslam.scene_digest": scene.digest,
             **{f"rawslam.choice.{k}": v for k, v in choices.items() if not k.startswith("hydra/")}}
     # absolute, so a later sync from another directory logs to the same store
-    uri, experiment = store.normalize_uri(str(cfg.mlflow.uri)), str(cfg.mlflow.experiment)
+    uri, experiment = normalize_uri(str(cfg.mlflow.uri)), str(cfg.mlflow.experiment)
     retry = {"retries": int(cfg.mlflow.retries), "retry_wait_s": float(cfg.mlflow.retry_wait_s)}
 
     parent_id = None
     try:
-        store.get_or_create_experiment(uri, experiment)
+        get_or_create_experiment(uri, experiment)
         parent_tags = {**tags, "rawslam.role": "config"}
-        parent_id = store.get_or_create_parent(uri, experiment, chash, params, parent_tags)
-    except store.RecordError as exc:
+        parent_id = get_or_create_parent(uri, experiment, chash, params, parent_tags)
+    except RecordError as exc:
         console.print(f"[yellow]tracking server unavailable ({exc}); seeds still run and can be synced later")
 
     if mp.get_start_method(allow_none=True) not in (None, *mp.get_all_start_methods()):
@@ -212,8 +206,8 @@ def run_job(cfg: DictConfig, *, job_dir: str | Path | None = None, progress: boo
         sd = job_dir / f"seed_{seed}"  # made below only if the seed runs: a skipped seed leaves no empty dir
         if bool(cfg.resume) and parent_id is not None:
             try:
-                done = store.find_finished_seed(uri, experiment, chash, seed)
-            except store.RecordError:
+                done = find_finished_seed(uri, experiment, chash, seed)
+            except RecordError:
                 done = None
             if done:
                 console.print(f"seed {seed}: skipped, already recorded as run {done} (resume=false reruns it)")
@@ -240,18 +234,18 @@ def run_job(cfg: DictConfig, *, job_dir: str | Path | None = None, progress: boo
             seed_tags["rawslam.lpips_unavailable"] = str(absent["lpips"])[:4000]
         write_json(sd, "tags.json", seed_tags)
         run_id = None
-        log_uri = DEAD_TRACKING_URI if _s(cfg.fault) == "server_down" else uri
+        log_uri = DEAD_TRACKING_URI if choice_str(cfg.fault) == "server_down" else uri
         try:
-            run_id = store.log_seed_dir(sd, uri=log_uri, experiment=experiment, parent_run_id=parent_id,
+            run_id = log_seed_dir(sd, uri=log_uri, experiment=experiment, parent_run_id=parent_id,
                                         mlflow_status="KILLED" if killed else "FINISHED", **retry)
-        except store.RecordError as exc:
+        except RecordError as exc:
             console.print(f"[yellow]seed {seed}: recorded in {sd} but not logged ({exc})")
         summary.append({"seed": seed, "status": status["status"], "reason": status.get("reason"), "run_id": run_id,
                         "dir": str(sd)})
     if parent_id is not None:
         try:
-            store.update_parent(uri, parent_id)
-        except store.RecordError as exc:
+            update_parent(uri, parent_id)
+        except RecordError as exc:
             console.print(f"[yellow]parent run not updated ({exc})")
     _print_summary(summary, job_dir)
     return summary

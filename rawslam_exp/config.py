@@ -168,7 +168,9 @@ class RawSlamConfig:
 
 
 def register_configs() -> None:
-    """Register the schemas; the YAML groups extend them through their defaults lists."""
+    """Register this module's schemas; the YAML groups extend them through their defaults lists. The
+    backbones' schemas come on top in ``rawslam_exp.compose.register_configs`` (the app layer: this module
+    comes before the backbones and never imports them)."""
     cs = ConfigStore.instance()
     cs.store(name="rawslam_schema", node=RawSlamConfig)
     cs.store(group="loss", name="loss_schema", node=LossConfig)
@@ -176,10 +178,6 @@ def register_configs() -> None:
     cs.store(group="weighting", name="weighting_schema", node=WeightingConfig)
     cs.store(group="bitdepth", name="bitdepth_schema", node=BitdepthConfig)
     cs.store(group="scene", name="scene_schema", node=SceneConfig)
-    from backbones.schemas import SCHEMAS
-
-    for name, node in SCHEMAS.items():
-        cs.store(group="backbone", name=name, node=node)
 
 
 def alpha_threshold_for_bits(bits: int) -> float:
@@ -211,12 +209,10 @@ def normalize_overrides(overrides: list[str]) -> list[str]:
 CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
 
 
-def compose(overrides: list[str] | None = None, *, return_hydra_config: bool = False):
-    """Compose the app's config in-process (tests, notebooks, benchmarks) exactly as the CLI would."""
-    from hydra import compose as hydra_compose
-    from hydra import initialize_config_dir
-
-    register_configs()
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        return hydra_compose(config_name="config", overrides=normalize_overrides(list(overrides or [])),
-                             return_hydra_config=return_hydra_config)
+def choice_str(value) -> str:
+    """A config value as recorded: an Enum's value, a bool as ``true``/``false``, anything else ``str``."""
+    if isinstance(value, Enum):
+        return value.value
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return str(value)

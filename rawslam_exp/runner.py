@@ -12,28 +12,23 @@ import signal
 import time
 import traceback
 from dataclasses import dataclass, field
-from enum import Enum
 from pathlib import Path
-from typing import Any
 
 import cv2
 import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+from rich.progress import TextColumn
 
 from backbones import BackboneStopped, SceneInfo, make_backbone
-from rawslam_exp.console import console
+from rawslam_exp.config import choice_str
+from rawslam_exp.console import progress_bar
 from rawslam_exp.data.poses import write_tum_trajectory
 from rawslam_exp.eval.evaluate import EvalOutcome, evaluate_result, render_indices_for
 from rawslam_exp.records.rundir import system_metrics, utc_now, write_frames, write_json, write_status
 
 #: frame at which on-demand faults fire (fault=backbone_exception | nan_map | kill), clamped to the stream
 FAULT_FRAME = 3
-
-
-def _s(value) -> str:
-    return value.value if isinstance(value, Enum) else str(value)
 
 
 def set_threads(cfg: DictConfig) -> int:
@@ -74,7 +69,7 @@ def scene_info(scene) -> SceneInfo:
 
 def warm_up_kernels(cfg: DictConfig) -> None:
     """Compile (or load from numba's cache) the fast rasterizer outside the timed loop: FPS excludes JIT."""
-    if _s(cfg.engine.rasterizer) != "fast" or _s(cfg.engine.device) != "cpu":
+    if choice_str(cfg.engine.rasterizer) != "fast" or choice_str(cfg.engine.device) != "cpu":
         return
     from rawslam_exp.engine.render import fast
 
@@ -82,18 +77,13 @@ def warm_up_kernels(cfg: DictConfig) -> None:
         fast.warm_up()
 
 
-def _progress() -> Progress:
-    return Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-                    TextColumn("{task.fields[info]}"), TimeRemainingColumn(), console=console, transient=False)
-
-
 def run_frames(cfg: DictConfig, scene, backbone, *, progress: bool = True, label: str = "") -> str | None:
     """Feed every frame to the backbone; returns the early-stop reason, if any. Faults fire here."""
-    fault = _s(cfg.fault)
+    fault = choice_str(cfg.fault)
     n = len(scene.frames)
     fault_at = min(FAULT_FRAME, max(0, n - 1))
     t0 = time.perf_counter()
-    bar = _progress() if progress else None
+    bar = progress_bar(TextColumn("{task.fields[info]}")) if progress else None
     task = bar.add_task(label or "frames", total=n, info="") if bar else None
     try:
         if bar:
@@ -142,7 +132,7 @@ def write_outputs(seed_dir: Path, scene, result, outcome: EvalOutcome, *, max_re
         for i in ids[:: max(1, len(ids) // max_renders)][:max_renders]:
             save_render_png(seed_dir / "renders" / f"{i:06d}.png", result.renders[i]["color"], scene.bitdepth)
     try:
-        from rawslam_exp.figures import exposure_sweep_figure, trajectory_figure
+        from rawslam_exp.run_figures import exposure_sweep_figure, trajectory_figure
 
         (seed_dir / "figures").mkdir(exist_ok=True)
         if idx and np.isfinite(result.est_c2w).all():

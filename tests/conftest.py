@@ -101,7 +101,7 @@ def run_smoke_seed(tmp_path: Path, overrides: list[str], name: str = "seed", n_f
     finite poses and returns ``(outcome, traj_est rows)``."""
     import numpy as np
 
-    from rawslam_exp.config import compose
+    from rawslam_exp.compose import compose
     from rawslam_exp.runner import run_seed
 
     cfg = compose(["scene=synthetic/standard", "debug=smoke", f"scene.max_frames={n_frames}", "seeds=[0]",

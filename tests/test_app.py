@@ -5,7 +5,7 @@ import mlflow
 import pytest
 
 from rawslam_exp.app import recorded_method, run_job
-from rawslam_exp.config import compose
+from rawslam_exp.compose import compose
 
 BASE = ["scene=tum/fr1_rpy_test", "bitdepth=8", "debug=smoke", "scene.max_frames=8"]  # frame 5 is evaluated
 CONTRACT_PARAMS = {"backbone", "dataset", "scene", "bitdepth", "loss", "param", "weighting", "ssim_term", "seed",

@@ -5,7 +5,7 @@ import torch
 
 from backbones import REGISTRY, SceneInfo, make_backbone
 from backbones.monogs import MonoGSBackbone, photometric_config
-from rawslam_exp.config import compose
+from rawslam_exp.compose import compose
 from rawslam_exp.runner import open_configured_scene, scene_info
 
 TUM_SMOKE = ["scene=tum/fr1_rpy_test", "bitdepth=8", "debug=smoke", "scene.max_frames=6"]

@@ -18,13 +18,13 @@ from test_loaders import H0, W0, make_rawslam_scene
 from test_records import make_seed_dir, snapshot, template_db  # noqa: F401 (fixture)
 
 from rawslam_exp.app import run_job
-from rawslam_exp.config import compose
+from rawslam_exp.compose import compose
 
 
 @pytest.fixture()
 def earlier(tmp_path, template_db):
     """An MLflow store with one recorded seed run, its run dir, and a check that both stay unchanged."""
-    from rawslam_exp.records.mlflow_store import log_seed_dir
+    from rawslam_exp.records.seed_log import log_seed_dir
 
     db = tmp_path / "mlflow.db"
     shutil.copyfile(template_db, db)

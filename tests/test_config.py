@@ -4,7 +4,8 @@ from hydra.errors import ConfigCompositionException
 from omegaconf.errors import ConfigKeyError, ValidationError
 
 from rawslam_exp.app import validate_config
-from rawslam_exp.config import CONF_DIR, compose, normalize_overrides
+from rawslam_exp.compose import compose
+from rawslam_exp.config import CONF_DIR, normalize_overrides
 
 GROUPS = ["loss", "param", "weighting", "bitdepth", "backbone", "scene", "method", "debug"]
 

@@ -9,7 +9,7 @@ from omegaconf import OmegaConf
 
 from backbones import make_backbone
 from backbones.external import ExternalBackbone, ExternalSystemError, match_timestamps
-from rawslam_exp.config import compose
+from rawslam_exp.compose import compose
 from rawslam_exp.data.poses import read_tum_trajectory
 from rawslam_exp.runner import open_configured_scene, run_seed, scene_info
 

@@ -9,7 +9,7 @@ import torch
 
 from backbones import BackboneStopped, make_backbone
 from backbones.gaussian_slam import GaussianSLAMBackbone, view_distribution
-from rawslam_exp.config import compose
+from rawslam_exp.compose import compose
 from rawslam_exp.runner import open_configured_scene, scene_info
 
 TUM = ["backbone=gaussian_slam", "scene=tum/fr1_rpy_test", "bitdepth=8", "debug=smoke", "scene.max_frames=4",

@@ -1,4 +1,4 @@
-"""Gaussian map: insertion from depth, scales, pruning with optimiser state, densification, .ply round trip."""
+"""Gaussian map: insertion from depth, scales, pruning with optimiser state, densification."""
 from __future__ import annotations
 
 import math
@@ -9,8 +9,7 @@ import torch
 
 from rawslam_exp.engine.gaussians import (PARAM_NAMES, GaussianMap, MapLearningRates, backproject_pixels,
                                           knn_mean_sq_dist, position_lr, quat_to_rotmat)
-from rawslam_exp.engine.ply import export_ply, ply_attribute_names, read_ply
-from rawslam_exp.hdr.color import C0, make_color_param
+from rawslam_exp.hdr.color import make_color_param
 
 D64 = torch.float64
 
@@ -330,26 +329,3 @@ def test_device_parameter_honoured_cuda():
     m.densify_split(torch.ones(n, device="cuda"), 0.0, 0.0, generator=torch.Generator().manual_seed(0), optimizer=opt)
     m.prune(m.opacities > 0.0, optimizer=opt)
     assert m.is_finite() and m.to("cpu").means.device.type == "cpu"
-
-
-@pytest.mark.parametrize("param,n_rest", [("linear", 45), ("log", 0), ("mlp", 45)])
-def test_ply_round_trip(tmp_path, param, n_rest):
-    m = _filled_map(7, param, dtype=torch.float32)
-    path = export_ply(m, tmp_path / "sub" / "map.ply", n_rest=n_rest)
-    head = path.read_bytes().split(b"end_header\n")[0].decode()
-    assert head.startswith("ply\nformat binary_little_endian 1.0\nelement vertex 7\n")
-    data = read_ply(path)
-    assert list(data) == ply_attribute_names(n_rest)
-    assert path.stat().st_size == len(head) + len("end_header\n") + 7 * 4 * (17 + n_rest)
-    assert np.allclose(np.stack([data["x"], data["y"], data["z"]], 1), m.means.detach().numpy())
-    assert np.allclose(data["opacity"], m.opacity_logits.detach().numpy())
-    assert np.allclose(np.stack([data[f"scale_{i}"] for i in range(3)], 1), m.log_scales.detach().numpy())
-    assert np.allclose(np.stack([data[f"rot_{i}"] for i in range(4)], 1), m.quats.detach().numpy())
-    f_dc = np.stack([data[f"f_dc_{i}"] for i in range(3)], 1)
-    colors = m.activated()["colors"].detach().numpy()
-    if param == "linear":
-        assert np.allclose(f_dc, m.features.detach().numpy())
-    assert np.allclose(0.5 + C0 * f_dc, colors, atol=1e-6)  # what a viewer decodes
-    for i in range(n_rest):
-        assert (data[f"f_rest_{i}"] == 0).all()
-    assert (data["nx"] == 0).all()

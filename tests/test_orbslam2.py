@@ -9,7 +9,7 @@ import torch
 
 from backbones import BackboneStopped, SceneInfo, make_backbone
 from backbones.orbslam2 import OrbSlam2Backbone, to_gray8
-from rawslam_exp.config import compose
+from rawslam_exp.compose import compose
 from rawslam_exp.data.frame import Frame
 from rawslam_exp.runner import run_seed
 

@@ -137,3 +137,29 @@ def test_empty_trajectory_file_is_an_error_naming_the_file(tmp_path, reader, tex
 def test_missing_groundtruth_file_names_it(tmp_path):
     with pytest.raises(FileNotFoundError, match="groundtruth.txt"):
         read_rawslam_groundtruth(tmp_path / "groundtruth.txt")
+
+
+def test_nearest_timestamps_any_order_ties_and_empty():
+    from rawslam_exp.data.poses import nearest_timestamps
+
+    ref = np.array([3.0, 1.0, 2.0])
+    idx, dist = nearest_timestamps(np.array([0.9, 1.5, 2.6, 9.0]), ref)
+    assert idx.tolist() == [1, 1, 0, 0]  # 1.5 is a tie between 1.0 and 2.0: the earlier
+    assert np.allclose(dist, [0.1, 0.5, 0.4, 6.0])
+    idx, dist = nearest_timestamps(np.array([5.0]), np.array([4.0]))
+    assert idx.tolist() == [0] and dist.tolist() == [1.0]
+    idx, dist = nearest_timestamps(np.array([1.0]), np.array([]))
+    assert idx.tolist() == [-1] and np.isinf(dist).all()
+
+
+def test_align_positions_se3_recovers_a_rigid_motion():
+    from scipy.spatial.transform import Rotation
+
+    from rawslam_exp.data.poses import align_positions_se3
+
+    gt = np.random.default_rng(0).normal(size=(10, 3))
+    R = Rotation.from_euler("xyz", [10, 20, 30], degrees=True).as_matrix()
+    est = gt @ R.T + np.array([1.0, -2.0, 0.5])
+    assert np.allclose(align_positions_se3(est, gt), gt, atol=1e-9)
+    line = np.outer(np.arange(4.0), [1.0, 0.0, 0.0])  # collinear: undefined, returned as is
+    assert np.array_equal(align_positions_se3(line, line + 1.0), line)

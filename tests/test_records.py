@@ -132,7 +132,7 @@ def test_seed_dirs_in_seed_order(tmp_path):
 # --- seed runs -----------------------------------------------------------------------------------------
 
 def test_log_seed_dir_writes_the_contract_record_once(tmp_path, store):
-    from rawslam_exp.records.mlflow_store import log_seed_dir
+    from rawslam_exp.records.seed_log import log_seed_dir
 
     d = make_seed_dir(tmp_path / "job", 0, uri=store)
     with rundir.system_metrics(d, enabled=True, interval_s=0.05):
@@ -173,7 +173,8 @@ def test_log_seed_dir_writes_the_contract_record_once(tmp_path, store):
 
 
 def test_interrupted_log_is_superseded(tmp_path, store):
-    from rawslam_exp.records.mlflow_store import get_or_create_experiment, log_seed_dir
+    from rawslam_exp.records.mlflow_client import get_or_create_experiment
+    from rawslam_exp.records.seed_log import log_seed_dir
 
     d = make_seed_dir(tmp_path / "job", 1, uri=store)
     c = client(store)
@@ -186,7 +187,7 @@ def test_interrupted_log_is_superseded(tmp_path, store):
 
 
 def test_nonfinite_metric_is_absent_and_tagged(tmp_path, store):
-    from rawslam_exp.records.mlflow_store import log_seed_dir
+    from rawslam_exp.records.seed_log import log_seed_dir
 
     d = make_seed_dir(tmp_path / "job", 0, uri=store, status="failed", reason="non-finite map",
                       metrics={"ate_rmse_cm": float("nan"), "n_frames": 7})
@@ -199,7 +200,8 @@ def test_nonfinite_metric_is_absent_and_tagged(tmp_path, store):
 
 
 def test_running_seed_dir_is_not_logged(tmp_path, store):
-    from rawslam_exp.records.mlflow_store import SeedDirIncomplete, log_seed_dir
+    from rawslam_exp.records.mlflow_client import SeedDirIncomplete
+    from rawslam_exp.records.seed_log import log_seed_dir
 
     d = make_seed_dir(tmp_path / "job", 0, uri=store)
     rundir.write_status(d, status="running")
@@ -210,8 +212,8 @@ def test_running_seed_dir_is_not_logged(tmp_path, store):
 # --- parents and resume --------------------------------------------------------------------------------
 
 def _log_job(tmp_path, store, statuses, chash="a1b2c3d4e5f6", job="job"):
-    from rawslam_exp.records.mlflow_store import (get_or_create_parent, log_seed_dir, parent_params,
-                                                  parent_tags)
+    from rawslam_exp.records.parent_runs import get_or_create_parent, parent_params, parent_tags
+    from rawslam_exp.records.seed_log import log_seed_dir
 
     dirs = [make_seed_dir(tmp_path / job, s, uri=store, chash=chash, status=st,
                           reason="ATE 3.1 m above the 2.5 m threshold" if st == "failed" else None)
@@ -224,7 +226,7 @@ def _log_job(tmp_path, store, statuses, chash="a1b2c3d4e5f6", job="job"):
 
 
 def test_parent_means_over_surviving_seeds(tmp_path, store):
-    from rawslam_exp.records.mlflow_store import get_or_create_parent, update_parent
+    from rawslam_exp.records.parent_runs import get_or_create_parent, update_parent
 
     parent, ids = _log_job(tmp_path, store, ["ok", "failed", "ok"])
     summary = update_parent(store, parent, retries=0)
@@ -245,7 +247,7 @@ def test_parent_means_over_surviving_seeds(tmp_path, store):
 
 
 def test_parent_fails_only_when_every_seed_failed(tmp_path, store):
-    from rawslam_exp.records.mlflow_store import update_parent
+    from rawslam_exp.records.parent_runs import update_parent
 
     parent, _ = _log_job(tmp_path, store, ["failed", "failed"], chash="ffff00001111")
     summary = update_parent(store, parent, retries=0)
@@ -255,7 +257,8 @@ def test_parent_fails_only_when_every_seed_failed(tmp_path, store):
 
 
 def test_find_finished_seed_ignores_running_and_other_hashes(tmp_path, store):
-    from rawslam_exp.records.mlflow_store import find_finished_seed, get_or_create_experiment
+    from rawslam_exp.records.mlflow_client import get_or_create_experiment
+    from rawslam_exp.records.seed_log import find_finished_seed
 
     assert find_finished_seed(store, "no-such-experiment", "a1b2c3d4e5f6", 0, retries=0) is None
     _, ids = _log_job(tmp_path, store, ["ok", "failed"])
@@ -275,7 +278,8 @@ def test_find_finished_seed_ignores_running_and_other_hashes(tmp_path, store):
 
 
 def test_resume_false_rerun_keeps_one_record_per_seed(tmp_path, store):
-    from rawslam_exp.records.mlflow_store import find_finished_seed, log_seed_dir, update_parent
+    from rawslam_exp.records.parent_runs import update_parent
+    from rawslam_exp.records.seed_log import find_finished_seed, log_seed_dir
 
     parent, ids = _log_job(tmp_path, store, ["ok"])
     rerun = make_seed_dir(tmp_path / "job2", 0, uri=store, metrics={"ate_rmse_cm": 5.0})
@@ -293,7 +297,7 @@ def test_resume_false_rerun_keeps_one_record_per_seed(tmp_path, store):
 # --- outside runs --------------------------------------------------------------------------------------
 
 def test_log_outside_run_records_a_contract_seed_run(tmp_path, store):
-    from rawslam_exp.records.mlflow_store import log_outside_run
+    from rawslam_exp.records.outside_runs import log_outside_run
 
     est, gt = tmp_path / "est.txt", tmp_path / "gt.txt"
     est.write_text("0.0 0 0 0 0 0 0 1\n0.1 0.01 0 0 0 0 0 1\n")
@@ -321,7 +325,8 @@ def test_log_outside_run_records_a_contract_seed_run(tmp_path, store):
 # --- unreachable server --------------------------------------------------------------------------------
 
 def test_unreachable_server_fails_fast_and_leaves_the_dir_for_sync(tmp_path, store):
-    from rawslam_exp.records.mlflow_store import TrackingUnavailable, log_seed_dir
+    from rawslam_exp.records.mlflow_client import TrackingUnavailable
+    from rawslam_exp.records.seed_log import log_seed_dir
 
     dead = f"http://127.0.0.1:{free_port()}"
     d = make_seed_dir(tmp_path / "job", 0, uri=dead)
@@ -340,7 +345,8 @@ def test_unreachable_server_fails_fast_and_leaves_the_dir_for_sync(tmp_path, sto
 
 
 def test_relative_sqlite_uri_is_recorded_absolute(tmp_path, template_db, monkeypatch):
-    from rawslam_exp.records.mlflow_store import log_seed_dir, normalize_uri
+    from rawslam_exp.records.mlflow_client import normalize_uri
+    from rawslam_exp.records.seed_log import log_seed_dir
 
     monkeypatch.chdir(tmp_path)
     shutil.copyfile(template_db, tmp_path / "mlflow.db")
@@ -354,7 +360,7 @@ def test_relative_sqlite_uri_is_recorded_absolute(tmp_path, template_db, monkeyp
 # --- experiment race -----------------------------------------------------------------------------------
 
 def _create_experiment(uri, name, barrier, out):
-    from rawslam_exp.records.mlflow_store import get_or_create_experiment
+    from rawslam_exp.records.mlflow_client import get_or_create_experiment
 
     barrier.wait()
     out.put(get_or_create_experiment(uri, name, retries=5, retry_wait_s=0.5))
@@ -378,7 +384,7 @@ def test_two_processes_create_one_experiment(tmp_path):
 # --- config_hash and code_version ----------------------------------------------------------------------
 
 def test_config_hash_ignores_run_control_and_paths():
-    from rawslam_exp.config import compose
+    from rawslam_exp.compose import compose
 
     base = config_hash(compose(), scene_digest="s1", code_version="c1")
     assert len(base) == 12 and all(ch in "0123456789abcdef" for ch in base)
@@ -426,7 +432,7 @@ def test_callback_creates_the_experiment_and_never_fails_the_sweep(store, monkey
     import rawslam_exp.report as report
     from omegaconf import OmegaConf
 
-    from rawslam_exp.records.callbacks import RawslamCallback
+    from rawslam_exp.report.callback import RawslamCallback
 
     cfg = OmegaConf.create({"mlflow": {"uri": store, "experiment": "from-callback", "retries": 0,
                                        "retry_wait_s": 0.1}})
@@ -451,8 +457,8 @@ def test_callback_creates_the_experiment_and_never_fails_the_sweep(store, monkey
 
 
 def test_killed_seed_is_recorded_failed_and_rerun_on_resume(tmp_path, store):
-    from rawslam_exp.records.mlflow_store import (find_finished_seed, get_or_create_parent, log_seed_dir,
-                                                  update_parent)
+    from rawslam_exp.records.parent_runs import get_or_create_parent, update_parent
+    from rawslam_exp.records.seed_log import find_finished_seed, log_seed_dir
 
     parent = get_or_create_parent(store, "rawslam-test", "a1b2c3d4e5f6", {"loss": "reinhard"}, {}, retries=0)
     ok = make_seed_dir(tmp_path / "job", 0, uri=store)

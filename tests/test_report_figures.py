@@ -8,7 +8,7 @@ import pytest
 
 from rawslam_exp.report.__main__ import main as cli_main
 from rawslam_exp.report.dataset import dataset_frame
-from rawslam_exp.report.figures import build_figures, exposure_images
+from rawslam_exp.report.report_figures import build_figures, exposure_images
 
 from test_report_store import log_seed, make_store
 from test_report import metrics_for, template_db  # noqa: F401 - the session fixture

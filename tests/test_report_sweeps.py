@@ -7,7 +7,7 @@ import itertools
 
 import pytest
 
-from rawslam_exp.config import compose
+from rawslam_exp.compose import compose
 from rawslam_exp.report.load import match_runs
 from rawslam_exp.report.spec import load_spec
 
@@ -23,7 +23,7 @@ def sweep_params(name: str) -> dict[str, list[str]]:
 
 
 def recorded(cfg) -> dict[str, str]:
-    """The contract params a job records (records/mlflow_store via app.contract_params)."""
+    """The contract params a job records (records/seed_log via app.contract_params)."""
     val = lambda x: getattr(x, "value", x)  # noqa: E731 - enums record their value
     return {"backbone": str(cfg.backbone.name), "bitdepth": str(cfg.bitdepth.bits), "loss": str(val(cfg.loss.name)),
             "param": str(val(cfg.param.name)), "weighting": str(val(cfg.weighting.name)),

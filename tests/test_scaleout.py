@@ -213,7 +213,7 @@ def test_submitit_local_multirun_against_a_real_mlflow_server(tmp_path, mlflow_s
 # --- default suite: the presets compose as documented, and a job runs inside a joblib (loky) worker ------
 
 def test_launcher_presets_compose(monkeypatch):
-    from rawslam_exp.config import compose
+    from rawslam_exp.compose import compose
 
     monkeypatch.delenv("SLURM_CPUS_PER_TASK", raising=False)
     joblib = compose(["hydra/launcher=rawslam_joblib"], return_hydra_config=True).hydra
@@ -246,7 +246,7 @@ def test_a_job_inside_a_loky_worker_runs_its_seed(tmp_path):
     from joblib import Parallel, delayed
 
     from rawslam_exp.app import run_job
-    from rawslam_exp.config import compose
+    from rawslam_exp.compose import compose
 
     cfg = compose(["debug=smoke", "backbone=static", "seeds=[0]", f"mlflow.uri=sqlite:///{tmp_path / 'm.db'}",
                    "mlflow.retries=1", "mlflow.retry_wait_s=0.2"])

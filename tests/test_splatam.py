@@ -7,7 +7,7 @@ import torch
 
 from backbones import BackboneStopped, make_backbone
 from backbones.splatam import SplaTAMBackbone
-from rawslam_exp.config import compose
+from rawslam_exp.compose import compose
 from rawslam_exp.runner import open_configured_scene, scene_info
 
 TUM = ["backbone=splatam", "scene=tum/fr1_rpy_test", "bitdepth=8", "debug=smoke", "scene.max_frames=5"]

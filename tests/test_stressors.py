@@ -1,5 +1,5 @@
 """The stressor sweep: each realism knob off in turn, reaching the generator as a distinct scene."""
-from rawslam_exp.config import compose
+from rawslam_exp.compose import compose
 
 
 def test_stressor_sweep_composes_to_108_jobs():

@@ -8,7 +8,7 @@ import itertools
 import pytest
 from conftest import run_smoke_seed
 
-from rawslam_exp.config import compose
+from rawslam_exp.compose import compose
 from rawslam_exp.runner import run_seed
 
 OFF = {"loss": "l1", "param": "linear", "weighting": "none", "ssim_term": "false", "bitdepth": "8"}

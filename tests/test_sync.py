@@ -109,7 +109,8 @@ def _stop_server(proc) -> None:
 @pytest.mark.slow
 def test_http_server_down_then_synced(tmp_path):
     """Against a real `mlflow server`: a dead server fails fast, the dir syncs once it is back."""
-    from rawslam_exp.records.mlflow_store import TrackingUnavailable, log_seed_dir
+    from rawslam_exp.records.mlflow_client import TrackingUnavailable
+    from rawslam_exp.records.seed_log import log_seed_dir
 
     port = free_port()
     uri = f"http://127.0.0.1:{port}"

@@ -21,7 +21,7 @@ SIZES = {"smoke": ["debug=smoke"], "default": []}
 
 def measure(method: str, size: str, *, scene: str, frames: int | None, seed: int = 0) -> dict:
     from backbones import make_backbone
-    from rawslam_exp.config import compose
+    from rawslam_exp.compose import compose
     from rawslam_exp.eval.trajectory import ate
     from rawslam_exp.runner import open_configured_scene, run_frames, scene_info, set_threads, warm_up_kernels
 

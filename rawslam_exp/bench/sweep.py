@@ -57,7 +57,7 @@ def _template_db(root: Path) -> Path:
 
 def _warm_scene(backbone: str) -> str:
     """Generate and decode the smoke scene in this process, so the first sweep does not pay for it."""
-    from rawslam_exp.config import compose
+    from rawslam_exp.compose import compose
     from rawslam_exp.runner import open_configured_scene
 
     scene = open_configured_scene(compose(["debug=smoke", f"backbone={backbone}"]))

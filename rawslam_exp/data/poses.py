@@ -106,3 +106,37 @@ def read_tum_trajectory(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
         raise ValueError(f"{path}: no poses (the file is empty)")
     arr = np.asarray(rows)
     return arr[:, 0], tum_to_c2w(arr[:, 1:])
+
+
+def nearest_timestamps(query: np.ndarray, ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For each ``query`` timestamp the index of the nearest ``ref`` timestamp (``ref`` in any order; the
+    earlier one on a tie) and its distance in s. Callers apply their own tolerance. Empty ``ref``: index -1,
+    distance inf."""
+    ref = np.asarray(ref, dtype=np.float64)
+    query = np.asarray(query, dtype=np.float64)
+    if len(ref) == 0:
+        return np.full(len(query), -1, dtype=np.int64), np.full(len(query), np.inf)
+    order = np.argsort(ref, kind="stable")
+    rs = ref[order]
+    pos = np.clip(np.searchsorted(rs, query), 1, max(1, len(rs) - 1))
+    cand = np.stack([pos - 1, np.minimum(pos, len(rs) - 1)], axis=1)
+    dist = np.abs(rs[cand] - query[:, None])
+    pick = np.argmin(dist, axis=1)  # first of equals: the earlier timestamp
+    rows = np.arange(len(query))
+    return order[cand[rows, pick]], dist[rows, pick]
+
+
+def align_positions_se3(est_xyz: np.ndarray, gt_xyz: np.ndarray) -> np.ndarray:
+    """(N, 3) estimated positions rigidly aligned onto (N, 3) GT positions with evo's Umeyama (SE(3), no
+    scale), for display; the ATE itself comes from ``rawslam_exp.eval.trajectory``. Returned unchanged when the
+    alignment is undefined (fewer than 3 points, or all on a line)."""
+    from evo.core.geometry import GeometryException, umeyama_alignment
+
+    est_xyz = np.asarray(est_xyz, dtype=np.float64)
+    if len(est_xyz) < 3:
+        return est_xyz
+    try:
+        r, t, _ = umeyama_alignment(est_xyz.T, np.asarray(gt_xyz, dtype=np.float64).T, with_scale=False)
+    except GeometryException:
+        return est_xyz
+    return est_xyz @ r.T + t

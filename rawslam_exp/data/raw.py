@@ -344,20 +344,9 @@ def _scene_frame_ids(scene: Path) -> list[str]:
 
 def _progress(enabled: bool):
     """Rich progress bar on stderr: frames done / total, frames/s, elapsed and remaining time."""
-    from rich.console import Console
-    from rich.progress import (BarColumn, MofNCompleteColumn, Progress, ProgressColumn, TextColumn,
-                               TimeElapsedColumn, TimeRemainingColumn)
-    from rich.text import Text
+    from rawslam_exp.console import FrameRateColumn, progress_bar
 
-    class _Rate(ProgressColumn):
-        def render(self, task):
-            # mean rate since the start: rich's windowed speed jumps when workers finish together
-            rate = task.completed / task.elapsed if task.elapsed and task.completed else None
-            return Text(f"{rate:.1f} frames/s" if rate else "– frames/s")
-
-    return Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), _Rate(),
-                    TimeElapsedColumn(), TextColumn("eta"), TimeRemainingColumn(), console=Console(stderr=True),
-                    disable=not enabled)
+    return progress_bar(FrameRateColumn(), enabled=enabled, elapsed=True)
 
 
 def _extract_in_pool(todo: list[tuple], workers: int, results: dict, advance) -> None:

@@ -29,7 +29,7 @@ import cv2
 import numpy as np
 
 from .cache import mtime_stamp, scene_digest
-from .poses import read_tum_trajectory
+from .poses import nearest_timestamps, read_tum_trajectory
 from .rawslam import read_png
 
 log = logging.getLogger(__name__)
@@ -168,10 +168,8 @@ class TumScene:
         order = np.argsort(gt_t)
         gt_t, gt_T = gt_t[order], gt_T[order]
         t_rgb = np.array([p[0][0] for p in pairs])
-        k = np.clip(np.searchsorted(gt_t, t_rgb), 1, len(gt_t) - 1) if len(gt_t) > 1 else np.zeros(len(t_rgb), int)
-        if len(gt_t) > 1:
-            k = np.where(np.abs(gt_t[k - 1] - t_rgb) <= np.abs(gt_t[k] - t_rgb), k - 1, k)
-        ok = np.abs(gt_t[k] - t_rgb) < max_dt
+        k, dt = nearest_timestamps(t_rgb, gt_t)
+        ok = dt < max_dt
         self.dropped_no_gt = [p[0][1] for p, good in zip(pairs, ok) if not good]
         if self.dropped_no_gt:
             log.warning("%s: dropped %d of %d frames without a ground-truth pose within %.3f s",

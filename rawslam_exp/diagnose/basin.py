@@ -78,7 +78,7 @@ def run_setting(overrides: list[str], setting: dict[str, str], *, map_frames: in
                 magnitudes=MAGNITUDES, seed: int = 0) -> list[Trial]:
     """Map with GT poses under ``setting``, then track the next frame from perturbed starts."""
     from backbones import make_backbone
-    from rawslam_exp.config import compose
+    from rawslam_exp.compose import compose
     from rawslam_exp.engine.camera import c2w_to_w2c
     from rawslam_exp.runner import open_configured_scene, scene_info, warm_up_kernels
 
@@ -148,7 +148,7 @@ def plot_curves(summary, path: Path) -> None:
 
 def record(summary, trials, *, uri: str, experiment: str, scene: str, out_dir: Path) -> list[str]:
     """One MLflow run per setting (tag ``rawslam.role = diagnostic``), the curve and the table as artifacts."""
-    from rawslam_exp.records.mlflow_store import get_or_create_experiment, normalize_uri
+    from rawslam_exp.records.mlflow_client import get_or_create_experiment, normalize_uri
 
     uri = normalize_uri(uri)
     import mlflow

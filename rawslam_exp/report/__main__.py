@@ -50,7 +50,7 @@ def main(argv: list[str] | None = None) -> int:
                 uri=args.tracking_uri, experiment=args.experiment, diagnose_experiment=args.diagnose_experiment,
                 out=args.out, formats=formats)}
         elif args.table == "figures":
-            from rawslam_exp.report.figures import build_figures
+            from rawslam_exp.report.report_figures import build_figures
 
             written = {"figures": build_figures(uri=args.tracking_uri, experiment=args.experiment, sweep=args.sweep,
                                                 out=args.out, data_root=args.data_root)}

@@ -64,7 +64,7 @@ def write_table(res: TableResult, out_dir: Path | str, formats: Iterable[str] = 
             res.kendall.to_csv(p, index=False, float_format="%.10g")
             written.append(p)
     if res.spec.plot:
-        from rawslam_exp.report.plot import plot_table
+        from rawslam_exp.report.table_plots import plot_table
 
         p = plot_table(res, out_dir / f"{name}.png")
         if p is not None:

@@ -155,9 +155,9 @@ def _write_yaml(path: Path, p: SynthParams, seed: int) -> None:
 def _progress(enabled: bool, total: int, label: str):
     if not enabled:
         return None
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-    bar = Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-                   TimeRemainingColumn())
+    from rawslam_exp.console import progress_bar
+
+    bar = progress_bar()
     bar.start()
     bar.add_task(label, total=total)
     return bar

@@ -1,23 +1,24 @@
-"""``python -m rawslam_exp.eval log`` records an outside trajectory as a seed run in the contract's form."""
+"""``python -m rawslam_exp.sync log`` records an outside trajectory as a seed run in the contract's form."""
 import os
 from pathlib import Path
 
 import mlflow
 import pytest
 
-from rawslam_exp.eval.__main__ import main
+from rawslam_exp.eval.__main__ import main as eval_main
+from rawslam_exp.sync import main
 
 EVO = Path(os.environ.get("RAWSLAM_TESTDATA", Path(__file__).resolve().parents[1] / ".." / "shared" / "testdata")) / "evo_tum"
 
 
-def test_eval_log_records_a_seed_run(tmp_path, capsys, monkeypatch):
+def test_sync_log_records_a_seed_run(tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)  # the outside run's seed dir goes under ./outputs
     uri = f"sqlite:///{tmp_path}/mlflow.db"
     est, gt = EVO / "freiburg1_xyz-rgbdslam.txt", EVO / "freiburg1_xyz-groundtruth.txt"
     rc = main(["log", "--est", str(est), "--gt", str(gt), "--scene", "fr1_xyz", "--backbone", "rgbdslam",
                "--dataset", "tum", "--bitdepth", "8", "--uri", uri, "--experiment", "outside", "method=rgbdslam"])
     assert rc == 0
-    assert main(["ate", "--gt", str(gt), "--est", str(est)]) == 0
+    assert eval_main(["ate", "--gt", str(gt), "--est", str(est)]) == 0
     out = capsys.readouterr().out
     ate = float(out.split("ate_rmse_cm: ")[-1].split()[0])
     client = mlflow.MlflowClient(uri)
@@ -31,7 +32,7 @@ def test_eval_log_records_a_seed_run(tmp_path, capsys, monkeypatch):
     assert run.data.metrics["ate_rmse_cm"] == pytest.approx(ate, rel=1e-12)
 
 
-def test_eval_log_bad_param_is_one_line(tmp_path, capsys):
+def test_sync_log_bad_param_is_one_line(tmp_path, capsys):
     rc = main(["log", "--est", str(tmp_path / "missing.txt"), "--scene", "s", "--backbone", "b", "--dataset", "tum",
                "--bitdepth", "8", "--uri", f"sqlite:///{tmp_path}/m.db"])
     assert rc == 2

@@ -43,17 +43,10 @@ def _download(client, run_id: str, path: str, dst: Path) -> Path | None:
 
 def _aligned(t_est, p_est, t_gt, p_gt) -> np.ndarray:
     """The estimate aligned to the GT on the poses matched by nearest timestamp (unchanged if < 3 matches)."""
-    idx = np.clip(np.searchsorted(t_gt, t_est), 0, len(t_gt) - 1)
-    prev = np.clip(idx - 1, 0, len(t_gt) - 1)
-    idx = np.where(np.abs(t_gt[prev] - t_est) < np.abs(t_gt[idx] - t_est), prev, idx)
-    if len(t_est) < 3:
-        return p_est
-    mu_e, mu_r = p_est.mean(0), p_gt[idx].mean(0)
-    U, _, Vt = np.linalg.svd((p_gt[idx] - mu_r).T @ (p_est - mu_e))
-    S = np.eye(3)
-    if np.linalg.det(U) * np.linalg.det(Vt) < 0:
-        S[2, 2] = -1
-    return (p_est - mu_e) @ (U @ S @ Vt).T + mu_r
+    from rawslam_exp.data.poses import align_positions_se3, nearest_timestamps
+
+    idx, _ = nearest_timestamps(t_est, t_gt)
+    return align_positions_se3(p_est, p_gt[idx])
 
 
 def trajectory_figures(client, runs, out: Path) -> list[Path]:

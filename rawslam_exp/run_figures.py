@@ -9,25 +9,17 @@ matplotlib.use("Agg")  # headless: runs write PNGs, never open windows
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from rawslam_exp.data.poses import align_positions_se3  # noqa: E402
+
 #: the paper's virtual exposures
 EXPOSURES = (0.5, 1.0, 4.0)
-
-
-def _align_se3(gt: np.ndarray, est: np.ndarray) -> np.ndarray:
-    """Umeyama SE(3) alignment of estimated positions onto GT (for display; metrics use evo)."""
-    mu_g, mu_e = gt.mean(0), est.mean(0)
-    U, _, Vt = np.linalg.svd((gt - mu_g).T @ (est - mu_e))
-    S = np.eye(3)
-    S[2, 2] = np.sign(np.linalg.det(U @ Vt))
-    R = U @ S @ Vt
-    return (R @ (est - mu_e).T).T + mu_g
 
 
 def trajectory_figure(path: str | Path, gt_c2w: np.ndarray, est_c2w: np.ndarray, *, title: str = "") -> None:
     """Top view (x–z) and side view (x–y) of GT and SE(3)-aligned estimated camera centres."""
     gt = np.asarray(gt_c2w)[:, :3, 3]
     est = np.asarray(est_c2w)[:, :3, 3]
-    est = _align_se3(gt, est) if len(gt) >= 3 else est
+    est = align_positions_se3(est, gt)
     fig, axes = plt.subplots(1, 2, figsize=(9, 4))
     for ax, (i, j, name) in zip(axes, [(0, 2, "top (x–z)"), (0, 1, "side (x–y)")]):
         ax.plot(gt[:, i], gt[:, j], "k-", lw=1.5, label="ground truth")

@@ -1,20 +1,20 @@
 """Hydra callback: per-multirun setup and teardown (issue 5, point 7).
 
-Enable it in ``conf/config.yaml``::
+End-of-pipeline code (it rebuilds tables), so it lives beside the report builders. Registered in
+``conf/config.yaml``::
 
     hydra:
       callbacks:
         rawslam:
-          _target_: rawslam_exp.records.callbacks.RawslamCallback
+          _target_: rawslam_exp.report.callback.RawslamCallback
 
 ``on_multirun_start`` creates the MLflow experiment once, before any job starts (parallel jobs creating it
 themselves race on SQLite), and warms the numba kernel cache so jobs load compiled kernels instead of each
-compiling them. ``on_multirun_end`` rebuilds the sweep's reports when the report package offers it. Neither
+compiling them. ``on_multirun_end`` rebuilds the sweep's reports. Neither
 may fail the sweep: problems are printed and the jobs go on (each job retries on its own).
 """
 from __future__ import annotations
 
-import importlib
 import time
 from typing import Any
 
@@ -25,15 +25,12 @@ from rawslam_exp.console import console
 
 
 def _warm_numba() -> str:
-    try:
-        fast = importlib.import_module("rawslam_exp.engine.render.fast")
-    except ModuleNotFoundError as exc:
-        if exc.name and exc.name.startswith("rawslam_exp.engine.render"):
-            return "no rawslam_exp.engine.render.fast: nothing to warm"
-        raise
+    """The engine's own warm-up (compile or load the numba kernels once, before the jobs start)."""
+    from rawslam_exp.engine.render import fast
+
     warm_up = getattr(fast, "warm_up", None)
     if not callable(warm_up):
-        return "rawslam_exp.engine.render.fast imported (no warm_up())"
+        return "rawslam_exp.engine.render.fast has no warm_up(): nothing to warm"
     start = time.perf_counter()
     warm_up()
     return f"numba kernels warmed in {time.perf_counter() - start:.1f} s"
@@ -49,7 +46,7 @@ class RawslamCallback(Callback):
         if self.create_experiment:
             uri = experiment = None
             try:
-                from rawslam_exp.records.mlflow_store import get_or_create_experiment, normalize_uri
+                from rawslam_exp.records.mlflow_client import get_or_create_experiment, normalize_uri
 
                 ml = config.mlflow
                 uri, experiment = normalize_uri(ml.uri), str(ml.experiment)
@@ -71,9 +68,8 @@ class RawslamCallback(Callback):
         if not self.rebuild_reports:
             return
         try:
-            report = importlib.import_module("rawslam_exp.report")
-            rebuild = getattr(report, "rebuild_for_sweep", None)
-            if callable(rebuild):
-                rebuild(config)
+            from rawslam_exp import report  # looked up at call time: tests replace rebuild_for_sweep
+
+            report.rebuild_for_sweep(config)
         except Exception as exc:  # noqa: BLE001 - the runs are recorded; reports can be rebuilt by hand
             console.print(f"[yellow]report rebuild failed: {type(exc).__name__}: {exc}[/yellow]")

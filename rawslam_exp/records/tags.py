@@ -1,0 +1,31 @@
+"""The names of the MLflow record contract (DESIGN.md) and MLflow's request limits, shared by every
+module that writes or reads records."""
+
+# --- contract tag names ---------------------------------------------------------------------------------
+TAG_ROLE = "rawslam.role"
+TAG_STATUS = "rawslam.status"
+TAG_REASON = "rawslam.failure_reason"
+TAG_HASH = "rawslam.config_hash"
+TAG_SWEEP = "rawslam.sweep"
+TAG_CODE = "rawslam.code_version"
+TAG_SCENE_DIGEST = "rawslam.scene_digest"
+TAG_LPIPS_UNAVAILABLE = "rawslam.lpips_unavailable"
+TAG_CHOICE_PREFIX = "rawslam.choice."
+# Extra tags (not read by the report builders, there for people and for sync):
+TAG_FAILED_SEEDS = "rawslam.failed_seeds"  # parent: comma-separated failed seeds
+TAG_SUPERSEDED_BY = "rawslam.superseded_by"  # seed: a later record of the same seed replaced this one
+TAG_NONFINITE = "rawslam.nonfinite_metrics"  # seed: metrics.json keys dropped as NaN/inf (absent, not faked)
+TAG_TRUNCATED = "rawslam.truncated"  # params/tags shortened to MLflow's length limits
+TAG_SOURCE = "rawslam.source"  # "outside" for log_outside_run
+TAG_PARENT = "mlflow.parentRunId"
+
+ROLE_SEED = "seed"
+ROLE_CONFIG = "config"
+STEP_PREFIX = "frame/"
+SYSTEM_PREFIX = "system/"
+
+# MLflow's request limits (mlflow.utils.validation), kept here so a long value never loses a record.
+MAX_PARAMS_TAGS_PER_BATCH = 100
+MAX_METRICS_PER_BATCH = 1000
+MAX_PARAM_LEN = 6000
+MAX_TAG_LEN = 8000
