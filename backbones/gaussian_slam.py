@@ -39,6 +39,7 @@ no visual-odometry fallback; no exposure affine unless ``tracking.exposure=true`
 """
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -47,13 +48,40 @@ import numpy as np
 import torch
 
 from backbones import BackboneStopped
-from backbones._common import (GaussianBackboneBase, exceeds_motion, track_keep_best, weighted_depth_l1)
-from backbones.monogs import View
+from backbones.base import GaussianBackboneBase, View, track_keep_best
 from rawslam_exp.data.frame import Frame
 from rawslam_exp.engine.camera import c2w_to_w2c, w2c_to_c2w
 from rawslam_exp.engine.gaussians import GaussianMap
 from rawslam_exp.engine.render import RenderOutput
 from rawslam_exp.hdr.loss import mapping_loss, scharr_gradient_magnitude, tracking_photometric_loss
+
+
+def relative_motion(c2w_a: np.ndarray, c2w_b: np.ndarray) -> tuple[float, float]:
+    """(rotation angle in degrees, translation distance in metres) between two camera-to-world poses."""
+    R = c2w_a[:3, :3].T @ c2w_b[:3, :3]
+    cos = float(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0))
+    return math.degrees(math.acos(cos)), float(np.linalg.norm(c2w_a[:3, 3] - c2w_b[:3, 3]))
+
+
+def exceeds_motion(c2w_a: np.ndarray, c2w_b: np.ndarray, rot_deg: float, trans_m: float) -> bool:
+    """Gaussian-SLAM ``exceeds_motion_thresholds``: rotation > ``rot_deg`` or translation > ``trans_m``."""
+    angle, dist = relative_motion(c2w_a, c2w_b)
+    return angle > rot_deg or dist > trans_m
+
+
+def weighted_depth_l1(render_depth: torch.Tensor, gt_depth: torch.Tensor, mask: torch.Tensor,
+                      weight: torch.Tensor | None = None) -> torch.Tensor:
+    """``Σ m·w·|D_R − D_GT| / Σ m`` over the kept pixels ``m`` (GT depth > 0 ∧ ``mask``), ``w`` = 1 when None.
+
+    The per-pixel mean of Gaussian-SLAM's ``(α³·|D_R − D_GT|·mask).sum()`` (``Tracker.compute_losses``): the same
+    normalisation as the weighted photometric term of ``rawslam_exp.hdr.loss``, so the two stay comparable.
+    """
+    gt = gt_depth.reshape(-1)
+    m = (mask.reshape(-1).to(torch.bool) & (gt > 0)).to(gt.dtype)
+    r = torch.abs(render_depth.reshape(-1) - gt)
+    if weight is not None:
+        r = r * weight.reshape(-1)
+    return (r * m).sum() / m.sum().clamp_min(1.0)
 
 
 def view_distribution(n_views: int, current_share: float) -> np.ndarray:
@@ -92,6 +120,9 @@ class GaussianSLAMBackbone(GaussianBackboneBase):
 
     def _map_for(self, index: int) -> GaussianMap:
         return self.submaps[self.frame_submap.get(index, len(self.submaps) - 1)].map
+
+    def _refinement_views(self) -> list[tuple[GaussianMap, View]]:
+        return [(sub.map, v) for sub in self.submaps for v in sub.keyframes]
 
     def _start_submap(self, first_frame: int) -> SubMap:
         sub = SubMap(id=len(self.submaps), map=self._new_map(isotropic=False, lrs=self._lrs(self.bb.mapping)),

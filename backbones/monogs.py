@@ -20,134 +20,52 @@ MonoGS's opacity threshold would delete them untrained); no clone/split densific
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
-from enum import Enum
-from typing import Any, Callable, Iterable
+from typing import Any
 
 import numpy as np
 import torch
 
-from backbones import Backbone, BackboneResult, BackboneStopped
-from rawslam_exp.config import alpha_threshold_for_bits
+from backbones import BackboneStopped
+from backbones.base import GaussianBackboneBase, View
+from rawslam_exp.config import choice_str
 from rawslam_exp.data.frame import Frame
-from rawslam_exp.engine.camera import apply_pose_delta, c2w_to_w2c, w2c_to_c2w
+from rawslam_exp.engine.camera import c2w_to_w2c, w2c_to_c2w
 from rawslam_exp.engine.gaussians import GaussianMap
-from rawslam_exp.engine.render import rasterize
-from rawslam_exp.hdr.color import make_color_param
-from rawslam_exp.hdr.loss import (PhotometricConfig, mapping_loss, rgb_boundary_mask, tracking_loss,
-                                  tracking_pixel_weights)
+from rawslam_exp.hdr.loss import mapping_loss, tracking_loss, tracking_pixel_weights
 
 
-def _s(value) -> str:
-    """Config enums come back as Enum members from OmegaConf: record their string value."""
-    return value.value if isinstance(value, Enum) else str(value)
-
-
-def photometric_config(cfg) -> PhotometricConfig:
-    """The HDR-module switches of the composed config, as the loss functions take them."""
-    bb = cfg.backbone
-    return PhotometricConfig(
-        loss=_s(cfg.loss.name), weighting=_s(cfg.weighting.name), ssim_term=bool(cfg.ssim_term),
-        bitdepth=int(cfg.bitdepth.bits), rgb_boundary_threshold=float(cfg.weighting.rgb_boundary_threshold),
-        edge_threshold=float(cfg.weighting.edge_threshold), scharr_eps=float(cfg.weighting.eps),
-        scharr_floor=float(cfg.weighting.floor), tracking_alpha=float(bb.tracking.alpha),
-        mapping_alpha=float(bb.mapping.alpha), isotropy_weight=float(bb.mapping.isotropy_weight))
-
-
-@dataclass
-class View:
-    """A frame the backend may optimise against: its pose and exposure as leaves, its GT, its visibility."""
-
-    index: int
-    w2c: torch.Tensor  # (4, 4), updated in place by folding increments
-    rot: torch.Tensor  # (3,) SE(3) increment leaves (MonoGS cam_rot_delta / cam_trans_delta)
-    trans: torch.Tensor
-    a: torch.Tensor  # (1,) exposure affine exp(a)·I + b
-    b: torch.Tensor
-    image: torch.Tensor
-    depth: torch.Tensor
-    rgb_mask: torch.Tensor  # MonoGS rgb_boundary mask, (1, H, W) bool
-    visibility: torch.Tensor | None = None  # (N,) bool: Gaussians seen from this keyframe
-
-    def tau(self) -> torch.Tensor:
-        return torch.cat([self.trans, self.rot])
-
-    def posed_w2c(self) -> torch.Tensor:
-        return apply_pose_delta(self.w2c, self.tau())
-
-    @torch.no_grad()
-    def fold_increment(self) -> float:
-        """MonoGS ``update_pose``: w2c ← exp(tau)·w2c, tau ← 0; returns |tau| for the convergence test."""
-        tau = self.tau()
-        norm = float(tau.norm())
-        self.w2c.copy_(apply_pose_delta(self.w2c, tau))
-        self.rot.zero_()
-        self.trans.zero_()
-        return norm
-
-
-class MonoGSBackbone(Backbone):
+class MonoGSBackbone(GaussianBackboneBase):
     name = "monogs"
 
     def __init__(self, cfg, scene_info, seed):
         super().__init__(cfg, scene_info, seed)
-        bb = cfg.backbone
-        self.bb = bb
-        self.device = torch.device(_s(cfg.engine.device))
-        self.dtype = torch.float64 if _s(cfg.engine.dtype) == "float64" else torch.float32
-        self.impl = _s(cfg.engine.rasterizer)
-        self.alpha_threshold = alpha_threshold_for_bits(int(cfg.bitdepth.bits))
-        self.pcfg = photometric_config(cfg)
-        self.schedule = str(bb.mapping.schedule)
+        self.schedule = choice_str(self.bb.mapping.schedule)
         if self.schedule not in ("per_keyframe", "interleaved"):
             raise ValueError(f"backbone.mapping.schedule: expected per_keyframe or interleaved, got {self.schedule!r}")
-        self.K = scene_info.K.to(self.device, self.dtype)
-        self.W, self.H = scene_info.width, scene_info.height
-        self.gen = torch.Generator(device="cpu").manual_seed(int(seed))
-        self.rng = np.random.default_rng(int(seed))
-        torch.manual_seed(int(seed))
-        color_param = make_color_param(_s(cfg.param.name), **self._color_param_kwargs(cfg))
-        self.map = GaussianMap(color_param, device=self.device, dtype=self.dtype)
+        self.map = self._new_map()
         self.opt = self.map.make_optimizer()
         self.birth = torch.zeros(0, dtype=torch.long)  # mapping iteration at which each Gaussian was added
         self.views: dict[int, View] = {}  # keyframes
         self.window: list[int] = []
-        self.kf_indices: list[int] = []
         self.kf_opt: torch.optim.Optimizer | None = None
-        self.est_w2c: dict[int, np.ndarray] = {}
-        self.frame_order: list[int] = []
         self.map_iters = 0
-        self.tracking_s = 0.0
-        self.mapping_s = 0.0
-        self.log: list[dict[str, Any]] = []
         self.median_depth = 1.0
-        self.iteration_scale = float(cfg.engine.get("iteration_scale", 1.0))
 
-    def _iters(self, n) -> int:
-        """An iteration count scaled by ``engine.iteration_scale`` (debug=smoke), never below 1 unless 0."""
-        n = int(n)
-        return 0 if n == 0 else max(1, int(round(n * self.iteration_scale)))
+    def _exposure_trainable(self) -> bool:
+        """MonoGS always optimises the exposure affine a, b (tracking and the keyframe window)."""
+        return True
 
-    @staticmethod
-    def _color_param_kwargs(cfg) -> dict:
-        if _s(cfg.param.name) == "mlp":
-            return {"latent_dim": int(cfg.param.mlp.latent_dim), "hidden": int(cfg.param.mlp.hidden),
-                    "module_lr": float(cfg.param.mlp.lr)}
-        return {}
+    def _maps(self) -> list[GaussianMap]:
+        return [self.map]
 
-    # ---------------------------------------------------------------------------------------------- render
-    def _render(self, w2c: torch.Tensor, acts: dict | None = None):
-        acts = acts if acts is not None else self.map.activated()
-        return rasterize(acts["means"], acts["quats"], acts["scales"], acts["opacities"], acts["colors"],
-                         w2c, self.K, self.W, self.H, alpha_threshold=self.alpha_threshold, impl=self.impl)
+    def _map_for(self, index: int) -> GaussianMap:
+        return self.map
 
-    def _view(self, frame: Frame, w2c: torch.Tensor) -> View:
-        z3 = lambda: torch.zeros(3, dtype=self.dtype, device=self.device, requires_grad=True)  # noqa: E731
-        z1 = lambda v: torch.full((1,), v, dtype=self.dtype, device=self.device, requires_grad=True)  # noqa: E731
-        image = frame.image.to(self.device, self.dtype)
-        return View(index=frame.index, w2c=w2c.clone(), rot=z3(), trans=z3(), a=z1(0.0), b=z1(0.0), image=image,
-                    depth=frame.depth.to(self.device, self.dtype),
-                    rgb_mask=rgb_boundary_mask(image, self.pcfg.rgb_boundary_threshold))
+    def _refinement_views(self) -> list[tuple[GaussianMap, View]]:
+        return [(self.map, v) for v in self.views.values()]
+
+    def _refinement_optimizer(self, gmap: GaussianMap) -> torch.optim.Optimizer:
+        return self.opt  # MonoGS steps gaussians.optimizer, the backend's own
 
     # ------------------------------------------------------------------------------------------------- map
     def _add_gaussians(self, view: View, downsample: int) -> int:
@@ -188,10 +106,6 @@ class MonoGSBackbone(Backbone):
         centres = np.stack([w2c_to_c2w(v.w2c.detach()).cpu().numpy()[:3, 3] for v in self.views.values()])
         return max(6.0, float(np.linalg.norm(centres - centres.mean(0), axis=1).max()) * 1.1)
 
-    def poison_map(self) -> None:
-        with torch.no_grad():
-            self.map.means[0, 0] = float("nan")
-
     # -------------------------------------------------------------------------------------------- mapping
     def _map_iteration(self, views: list[View], pose_views: set[int], initial: bool = False) -> dict:
         acts = self.map.activated()
@@ -199,7 +113,7 @@ class MonoGSBackbone(Backbone):
         stats = {}
         for view in views:
             w2c = view.posed_w2c() if view.index in pose_views else view.w2c
-            out = self._render(w2c, acts)
+            out = self._render(self.map, w2c, acts)
             a, b = (0.0, 0.0) if initial else (view.a, view.b)  # MonoGS skips the affine in the initial map
             loss, stats = mapping_loss(out.color, out.depth, view.image, view.depth, cfg=self.pcfg, a=a, b=b,
                                        valid=view.rgb_mask)
@@ -322,7 +236,7 @@ class MonoGSBackbone(Backbone):
             acts = {k: v.detach() for k, v in self.map.activated().items()}
         stats, out, iters = {}, None, 0
         for iters in range(1, self._iters(tr.iters) + 1):
-            out = self._render(view.posed_w2c(), acts)
+            out = self._render(self.map, view.posed_w2c(), acts)
             loss, stats = tracking_loss(out.color, out.depth, view.image, view.depth, cfg=self.pcfg, a=view.a,
                                         b=view.b, opacity=out.alpha, pixel_weights=weights)
             if not torch.isfinite(loss):
@@ -335,7 +249,7 @@ class MonoGSBackbone(Backbone):
         if not bool(torch.isfinite(view.w2c).all()):
             raise BackboneStopped(f"non-finite pose at frame {view.index}")
         with torch.no_grad():
-            out = self._render(view.w2c, acts)
+            out = self._render(self.map, view.w2c, acts)
         self.median_depth = self._median_depth(out.depth, out.alpha)
         stats["iters"] = iters
         stats["visible"] = out.visible.detach().clone()
@@ -374,7 +288,7 @@ class MonoGSBackbone(Backbone):
             t0 = time.perf_counter()
             if bool(self.bb.tracking.use_gt_poses):
                 with torch.no_grad():
-                    out = self._render(view.w2c)
+                    out = self._render(self.map, view.w2c)
                 self.median_depth = self._median_depth(out.depth, out.alpha)
                 stats = {"iters": 0, "visible": out.visible.detach().clone()}
             else:
@@ -397,34 +311,4 @@ class MonoGSBackbone(Backbone):
                 self._map(self._iters(self.bb.mapping.interleaved_iters))
             row.update({k: v for k, v in stats.items() if v is not None})
             row["keyframe"] = int(is_kf)
-        self.est_w2c[frame.index] = view.w2c.detach().cpu().double().numpy()
-        if frame.index not in self.frame_order:
-            self.frame_order.append(frame.index)
-        if not self.map.is_finite():
-            raise BackboneStopped(f"non-finite map state after frame {frame.index}")
-        row.update(exposure_a=float(view.a.detach()), exposure_b=float(view.b.detach()), n_gaussians=len(self.map),
-                   n_keyframes=len(self.kf_indices), mapping_ms=(self.mapping_s - mapping_before) * 1e3,
-                   ms=(time.perf_counter() - t_start) * 1e3)
-        self.log.append(row)
-        return row
-
-    @torch.no_grad()
-    def render(self, index: int) -> dict[str, np.ndarray]:
-        """The final map at frame ``index``'s estimated pose, without the exposure affine (evaluation)."""
-        w2c = torch.as_tensor(self.est_w2c[index], dtype=self.dtype, device=self.device)
-        out = self._render(w2c)
-        return {"color": out.color.float().cpu().numpy(), "depth": out.depth.float().cpu().numpy().reshape(self.H, self.W)}
-
-    def result(self, render_indices: Iterable[int] | Callable[[list[int]], Iterable[int]] = ()) -> BackboneResult:
-        if callable(render_indices):
-            render_indices = render_indices(list(self.kf_indices))
-        est = np.stack([np.linalg.inv(self.est_w2c[i]) for i in self.frame_order]) if self.frame_order \
-            else np.zeros((0, 4, 4))
-        finite = bool(np.isfinite(est).all()) and self.map.is_finite()
-        renders = {}
-        if finite and self.frame_order:
-            renders = {int(i): self.render(int(i)) for i in render_indices if int(i) in self.est_w2c}
-        return BackboneResult(est_c2w=est, frame_indices=list(self.frame_order), keyframes=list(self.kf_indices),
-                              renders=renders, n_gaussians=len(self.map), tracking_s=self.tracking_s,
-                              mapping_s=self.mapping_s, frame_log=self.log,
-                              finite=finite)
+        return self._record(view, row, t_start, mapping_before, len(self.map))

@@ -35,16 +35,42 @@ from __future__ import annotations
 import time
 from typing import Any
 
+import numpy as np
 import torch
 
 from backbones import BackboneStopped
-from backbones._common import GaussianBackboneBase, overlap_keyframes, track_keep_best
-from backbones.monogs import View
+from backbones.base import GaussianBackboneBase, View, track_keep_best
 from rawslam_exp.data.frame import Frame
 from rawslam_exp.engine.camera import c2w_to_w2c, w2c_to_c2w
-from rawslam_exp.engine.gaussians import GaussianMap
+from rawslam_exp.engine.gaussians import GaussianMap, backproject_pixels
 from rawslam_exp.engine.render import RenderOutput
 from rawslam_exp.hdr.loss import depth_l1, mapping_loss, tracking_photometric_loss
+
+
+def overlap_keyframes(depth: torch.Tensor, w2c: torch.Tensor, K: torch.Tensor, keyframes: list[View], k: int,
+                      *, pixels: int, edge: float, rng: np.random.Generator) -> list[int]:
+    """SplaTAM ``keyframe_selection_overlap``: back-project ``pixels`` random valid-depth pixels of the current
+    frame, project them into every keyframe, keep the keyframes that see any of them (more than ``edge`` px inside
+    the border, in front of the camera) and return ``k`` of those, in random order (positions in ``keyframes``)."""
+    H, W = depth.shape[-2:]
+    d = depth.reshape(H, W)
+    valid = torch.nonzero(d > 0)
+    if valid.numel() == 0 or not keyframes or k <= 0:
+        return []
+    pick = torch.as_tensor(rng.integers(0, valid.shape[0], size=int(pixels)), device=valid.device)
+    vu = valid[pick]
+    v, u = vu[:, 0].to(d.dtype), vu[:, 1].to(d.dtype)
+    pts = backproject_pixels(u, v, d[vu[:, 0], vu[:, 1]], K, torch.linalg.inv(w2c))
+    seen = []
+    for pos, kf in enumerate(keyframes):
+        cam = pts @ kf.w2c[:3, :3].T + kf.w2c[:3, 3]
+        z = cam[:, 2]
+        proj = cam @ K.T
+        x, y = proj[:, 0] / (z + 1e-5), proj[:, 1] / (z + 1e-5)
+        inside = (x > edge) & (x < W - edge) & (y > edge) & (y < H - edge) & (z > 0)
+        if float(inside.to(d.dtype).mean()) > 0.0:
+            seen.append(pos)
+    return [int(i) for i in rng.permutation(np.asarray(seen, dtype=int))[:k]]
 
 
 class SplaTAMBackbone(GaussianBackboneBase):
@@ -61,6 +87,9 @@ class SplaTAMBackbone(GaussianBackboneBase):
 
     def _map_for(self, index: int) -> GaussianMap:
         return self.map
+
+    def _refinement_views(self) -> list[tuple[GaussianMap, View]]:
+        return [(self.map, v) for v in self.keyframes]
 
     # ------------------------------------------------------------------------------------------- tracking
     def tracking_objective(self, out: RenderOutput, view: View,

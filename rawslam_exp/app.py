@@ -19,7 +19,8 @@ from omegaconf import DictConfig, OmegaConf
 from rich.table import Table
 from rich.tree import Tree
 
-from rawslam_exp.config import CONF_DIR, alpha_threshold_for_bits
+from rawslam_exp.config import CONF_DIR
+from rawslam_exp.hdr.bitdepth import alpha_threshold_for_bits
 from rawslam_exp.console import console
 
 #: switch → config key, in the order of the method table (reports recognise rows by these params)

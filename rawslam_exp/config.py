@@ -77,7 +77,9 @@ class MlpConfig:
 @dataclass
 class ParamConfig:
     name: ParamName = ParamName.log
-    feature_lr: float = 0.0025  # MonoGS's feature learning rate, the same for linear and log (DESIGN.md)
+    # Adam rate of the per-Gaussian colour features (every param, every Gaussian-map backbone): MonoGS's
+    # feature_lr, the same for linear and log (DESIGN.md)
+    feature_lr: float = 0.0025
     mlp: MlpConfig = field(default_factory=MlpConfig)
 
 
@@ -144,6 +146,8 @@ class MlflowConfig:
 @dataclass
 class EvalConfig:
     every: int = 5  # every 5th non-keyframe, as MonoGS
+    # MonoGS's colour refinement before the evaluation renders (BackEnd.color_refinement, 26000 there);
+    # scaled by engine.iteration_scale; 0: off
     color_refinement_iters: int = 0
     lpips_weights: Optional[str] = None
 
@@ -182,15 +186,6 @@ def register_configs() -> None:
         cs.store(group="backbone", name=name, node=node)
 
 
-def alpha_threshold_for_bits(bits: int) -> float:
-    """The paper's rasterizer alpha threshold: the smallest representable increment of the stream."""
-    if bits == 8:
-        return 1.0 / 255.0
-    if bits == 16:
-        return 1.0 / 65535.0
-    raise ValueError(f"bitdepth.bits: expected 8 or 16, got {bits}")
-
-
 # Config groups whose option names are numbers. Hydra's override parser reads ``bitdepth=8`` as the int 8 and
 # then refuses it as a group choice, so the command line is normalised to the quoted form it accepts.
 _NUMERIC_GROUPS = ("bitdepth",)
@@ -220,3 +215,8 @@ def compose(overrides: list[str] | None = None, *, return_hydra_config: bool = F
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         return hydra_compose(config_name="config", overrides=normalize_overrides(list(overrides or [])),
                              return_hydra_config=return_hydra_config)
+
+
+def choice_str(value) -> str:
+    """A config choice as its string: OmegaConf returns schema enums as Enum members, records store ``.value``."""
+    return value.value if isinstance(value, Enum) else str(value)

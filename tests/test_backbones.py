@@ -4,7 +4,8 @@ import pytest
 import torch
 
 from backbones import REGISTRY, SceneInfo, make_backbone
-from backbones.monogs import MonoGSBackbone, photometric_config
+from backbones.base import photometric_config
+from backbones.monogs import MonoGSBackbone
 from rawslam_exp.config import compose
 from rawslam_exp.runner import open_configured_scene, scene_info
 
@@ -103,3 +104,44 @@ def test_monogs_rejects_unknown_schedule(tum_scene):
     cfg = compose(TUM_SMOKE + ["backbone.mapping.schedule=sometimes"])
     with pytest.raises(ValueError, match="backbone.mapping.schedule"):
         make_backbone("monogs", cfg, scene_info(tum_scene), 0)
+
+
+# ------------------------------------------------------------------------------------------- live knobs
+@pytest.mark.parametrize("backbone", ["monogs", "splatam", "gaussian_slam"])
+def test_feature_lr_sets_the_colour_feature_rate(tum_scene, backbone):
+    """``param.feature_lr`` reaches the Adam group of the colour features (two values, two rates)."""
+    rates = []
+    for lr in (0.0025, 0.04):
+        cfg = compose(TUM_SMOKE + [f"backbone={backbone}", f"param.feature_lr={lr}"])
+        bb = make_backbone(backbone, cfg, scene_info(tum_scene), 0)
+        gmap = bb._new_map()
+        groups = {g["name"]: g["lr"] for g in gmap.make_optimizer().param_groups}
+        rates.append(groups["features"])
+    assert rates == [0.0025, 0.04]
+
+
+def test_feature_lr_changes_the_map(tum_scene):
+    feats = []
+    for lr in (0.0025, 0.04):
+        bb, _ = run_backbone(["method=ours_ldr", f"param.feature_lr={lr}"], tum_scene, n=2)
+        assert {g["name"]: g["lr"] for g in bb.opt.param_groups}["features"] == lr
+        feats.append(bb.map.features.detach().clone())
+    assert feats[0].shape == feats[1].shape and not torch.allclose(feats[0], feats[1])
+
+
+def test_color_refinement_iters_refines_before_the_renders(tum_scene):
+    """``eval.color_refinement_iters`` > 0 runs MonoGS's colour refinement once before rendering evaluation:
+    the same run renders differently; 0 leaves the map as tracking left it."""
+    renders, feats = [], []
+    for iters in (0, 30):  # × iteration_scale 0.1 under debug=smoke → 3 iterations
+        bb, _ = run_backbone(["method=ours_ldr", f"eval.color_refinement_iters={iters}"], tum_scene, n=3)
+        before = bb.map.features.detach().clone()
+        res = bb.result([2])
+        after = bb.map.features.detach().clone()
+        assert torch.equal(before, after) == (iters == 0)
+        renders.append(res.renders[2]["color"])
+        feats.append(before)
+        bb.result([2])  # a second result() does not refine again
+        assert torch.equal(after, bb.map.features.detach())
+    assert torch.equal(feats[0], feats[1])  # the runs agree up to the refinement
+    assert not np.allclose(renders[0], renders[1])

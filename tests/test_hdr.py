@@ -15,7 +15,7 @@ from rawslam_exp.hdr import (C0, COLOR_PARAMS, PhotometricConfig, depth_l1, expo
                              log_color_activation, log_color_init, make_color_param, mapping_loss,
                              mapping_photometric_loss, monogs_edge_mask, reinhard, reinhard_l1_loss,
                              rgb_boundary_mask, rgb_to_sh, scharr_gradient_magnitude, scharr_weight, sh_to_rgb,
-                             ssim_map, ssim_term, tonemap_for_ssim, tracking_loss, tracking_photometric_loss,
+                             ssim_loss, ssim_map, tonemap_for_ssim, tracking_loss, tracking_photometric_loss,
                              tracking_pixel_weights)
 
 D64 = torch.float64
@@ -253,9 +253,9 @@ def test_ssim_term_values_not_doubled():
     for bd in (8, 16):
         tx, ty = tonemap_for_ssim(x, bd), tonemap_for_ssim(y, bd)
         s = kornia.metrics.ssim(tx[None], ty[None], 11).mean()
-        assert ssim_term(x, y, bd) == pytest.approx(0.2 * 0.5 * (1 - float(s)), rel=1e-10)
-        assert ssim_term(x, y, bd, lam=1.0) == pytest.approx(float(kornia.losses.ssim_loss(tx[None], ty[None], 11)))
-    assert float(ssim_term(x, x, 16)) == pytest.approx(0.0, abs=1e-10)
+        assert 0.2 * ssim_loss(x, y, bd) == pytest.approx(0.2 * 0.5 * (1 - float(s)), rel=1e-10)
+        assert ssim_loss(x, y, bd) == pytest.approx(float(kornia.losses.ssim_loss(tx[None], ty[None], 11)))
+    assert float(ssim_loss(x, x, 16)) == pytest.approx(0.0, abs=1e-10)
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -377,7 +377,7 @@ def test_no_nonfinite_gradient_at_zero_one_and_clamp(loss, weighting, ssim, bd):
     for t in (r0, f, a, b, opacity, depth):
         assert torch.isfinite(t.grad).all()
     x0 = torch.zeros(3, 16, 16, dtype=D64, requires_grad=True)  # a render of exactly 0 against itself
-    ssim_term(x0, x0.detach(), bd).backward()
+    ssim_loss(x0, x0.detach(), bd).backward()
     scharr_gradient_magnitude(x0).sum().backward()
     assert torch.isfinite(x0.grad).all()
 

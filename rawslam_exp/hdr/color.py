@@ -58,6 +58,11 @@ class ColorParam(nn.Module):
     lr: float = FEATURE_LR
     module_lr: float = 0.0
 
+    def __init__(self, lr: float = FEATURE_LR):
+        """``lr``: the per-Gaussian feature learning rate (``param.feature_lr``; MonoGS 0.0025)."""
+        super().__init__()
+        self.lr = float(lr)
+
     def init_features(self, rgb: Tensor) -> Tensor:
         """(N, 3) linear pixel colours → (N, D) features."""
         raise NotImplementedError
@@ -114,8 +119,9 @@ class MLPColor(ColorParam):
     name = "mlp"
     module_lr = 1e-3
 
-    def __init__(self, latent_dim: int = 8, hidden: int = 32, use_view_dir: bool = False, module_lr: float = 1e-3):
-        super().__init__()
+    def __init__(self, latent_dim: int = 8, hidden: int = 32, use_view_dir: bool = False, module_lr: float = 1e-3,
+                 lr: float = FEATURE_LR):
+        super().__init__(lr=lr)
         if latent_dim < 3:
             raise ValueError(f"param=mlp: latent_dim must be ≥ 3 (the first three carry log c), got {latent_dim}")
         self.dim = int(latent_dim)

@@ -10,6 +10,13 @@ Order inside the photometric term (``../shared/DESIGN.md``, exact): render → e
 against the GT with the same transform, ``|T(I_R) − T(I_GT)|`` → (tracking) opacity, mask and weight →
 mean. The SSIM term sees the same clamped, exposure-corrected render, through :func:`tonemap_for_ssim`.
 
+One function per equation, and the tracking / mapping objectives call exactly these (the tests check the same
+functions): :func:`exposure_corrected_render` (``exp(a)·I + b``, clamp), :func:`l1_loss` /
+:func:`reinhard_l1_loss` (the L1 / L1-Reinhard residual with the opacity and weight factors, dispatched by
+:data:`PHOTOMETRIC_LOSSES`), :func:`scharr_weight` (w(p)), :func:`rgb_boundary_mask` and
+:func:`monogs_edge_mask` (MonoGS's masks), :func:`ssim_loss` (L_SSIM on the tonemapped images),
+:func:`ssim_combination` (the λ mix) and :func:`depth_l1`.
+
 MonoGS references (github.com/muskie82/MonoGS, ``utils/slam_utils.py``, ``utils/camera_utils.py``,
 ``configs/rgbd/tum/base_config.yaml``): ``rgb_boundary_threshold`` 0.01, ``edge_threshold`` 1.1 (TUM; 4 in
 the Replica config, which also switches to a per-32×32-block median, not reproduced here), RGB-D
@@ -76,25 +83,47 @@ def _grey(img: Tensor) -> Tensor:
 # pixel losses
 
 
-def l1_loss(render: Tensor, gt: Tensor, valid: Tensor | None = None) -> Tensor:
-    """``loss=l1``: mean over valid pixels of ``|I_R − I_GT|``."""
-    return _masked_mean(torch.abs(render - gt), _as_mask(valid, render))
-
-
-def reinhard_l1_loss(render: Tensor, gt: Tensor, valid: Tensor | None = None) -> Tensor:
-    """``loss=reinhard`` (paper, Method, L_1-Reinhard): mean over valid pixels of ``|T(I_R) − T(I_GT)|``.
-
-    ∂/∂I_R = sign(T(I_R) − T(I_GT)) / (1 + I_R)² / N — the paper's gradient-shrinkage factor.
-    """
-    return _masked_mean(torch.abs(reinhard(render) - reinhard(gt)), _as_mask(valid, render))
-
-
 def _identity(x: Tensor) -> Tensor:
     return x
 
 
-#: ``loss=<name>`` → the pixel transform T applied to both images before the L1 residual.
-PIXEL_TRANSFORMS: dict[str, Callable[[Tensor], Tensor]] = {"l1": _identity, "reinhard": reinhard}
+def exposure_corrected_render(render: Tensor, a, b) -> Tensor:
+    """The render the photometric terms compare: ``clamp(exp(a)·I_R + b, 0, 1)`` (exposure affine, then clamp)."""
+    return torch.clamp(exposure_affine(render, a, b), 0.0, 1.0)
+
+
+def _weighted_l1(render: Tensor, gt: Tensor, T: Callable[[Tensor], Tensor], valid: Tensor | None,
+                 opacity: Tensor | None, weight: Tensor | None) -> Tensor:
+    r = torch.abs(T(render) - T(gt))
+    if opacity is not None:
+        r = r * (opacity if opacity.ndim != 2 else opacity[None])
+    if weight is not None:
+        r = r * weight
+    return _masked_mean(r, _as_mask(valid, r))
+
+
+def l1_loss(render: Tensor, gt: Tensor, valid: Tensor | None = None, *, opacity: Tensor | None = None,
+            weight: Tensor | None = None) -> Tensor:
+    """``loss=l1`` (MonoGS's colour term): mean over valid pixels of ``o(p)·w(p)·|I_R − I_GT|``.
+
+    ``opacity`` o (tracking: the rendered opacity, MonoGS ``get_loss_tracking_rgb``) and ``weight`` w (the
+    ``weighting`` switch's, :func:`scharr_weight`) are 1 when None; (H, W), (1, H, W) or batched.
+    """
+    return _weighted_l1(render, gt, _identity, valid, opacity, weight)
+
+
+def reinhard_l1_loss(render: Tensor, gt: Tensor, valid: Tensor | None = None, *, opacity: Tensor | None = None,
+                     weight: Tensor | None = None) -> Tensor:
+    """``loss=reinhard`` (paper, Method, L_1-Reinhard): mean over valid pixels of ``o(p)·w(p)·|T(I_R) − T(I_GT)|``,
+    T = :func:`~rawslam_exp.hdr.tonemap.reinhard` (``opacity``, ``weight`` as in :func:`l1_loss`).
+
+    ∂/∂I_R = sign(T(I_R) − T(I_GT)) / (1 + I_R)² / N — the paper's gradient-shrinkage factor.
+    """
+    return _weighted_l1(render, gt, reinhard, valid, opacity, weight)
+
+
+#: ``loss=<name>`` → the per-pixel photometric loss the tracking and mapping objectives call.
+PHOTOMETRIC_LOSSES: dict[str, Callable[..., Tensor]] = {"l1": l1_loss, "reinhard": reinhard_l1_loss}
 
 
 # --------------------------------------------------------------------------------------------------------
@@ -230,13 +259,18 @@ def ssim_dissimilarity(x: Tensor, y: Tensor, valid: Tensor | None = None) -> Ten
     return _masked_mean(smap, _as_mask(valid, smap))
 
 
-def ssim_term(render: Tensor, gt: Tensor, bitdepth: int, lam: float = 0.2, valid: Tensor | None = None) -> Tensor:
-    """Paper, Method: ``λ · ½(1 − SSIM(tonemap(I_R), tonemap(I_GT)))``, λ = 0.2.
+def ssim_loss(render: Tensor, gt: Tensor, bitdepth: int, valid: Tensor | None = None) -> Tensor:
+    """Paper, Method: ``L_SSIM = ½(1 − SSIM(tonemap(I_R), tonemap(I_GT)))`` on the LDR-curve images.
 
-    ``render`` is the clamped, exposure-corrected render (the photometric functions pass it so);
+    ``render`` is the exposure-corrected render (:func:`exposure_corrected_render`);
     :func:`tonemap_for_ssim` is ``(clamp(x, 0, 1) + ε)^(1/2.2)`` for 16-bit and identity for 8-bit.
     """
-    return lam * ssim_dissimilarity(tonemap_for_ssim(render, bitdepth), tonemap_for_ssim(gt, bitdepth), valid)
+    return ssim_dissimilarity(tonemap_for_ssim(render, bitdepth), tonemap_for_ssim(gt, bitdepth), valid)
+
+
+def ssim_combination(l_photo: Tensor, l_ssim: Tensor, lam: float) -> Tensor:
+    """Paper eqs. (totalloss), (mapping_loss): ``λ·L_SSIM + (1 − λ)·L_photo``, λ = 0.2."""
+    return lam * l_ssim + (1.0 - lam) * l_photo
 
 
 # --------------------------------------------------------------------------------------------------------
@@ -271,8 +305,8 @@ class PhotometricConfig:
     isotropy_weight: float = 10.0
 
     def __post_init__(self):
-        if self.loss not in PIXEL_TRANSFORMS:
-            raise ValueError(f"loss: expected one of {sorted(PIXEL_TRANSFORMS)}, got {self.loss!r}")
+        if self.loss not in PHOTOMETRIC_LOSSES:
+            raise ValueError(f"loss: expected one of {sorted(PHOTOMETRIC_LOSSES)}, got {self.loss!r}")
         if self.weighting not in TRACKING_WEIGHTINGS:
             raise ValueError(f"weighting: expected one of {sorted(TRACKING_WEIGHTINGS)}, got {self.weighting!r}")
         if self.bitdepth not in (8, 16):
@@ -308,25 +342,14 @@ def tracking_pixel_weights(gt: Tensor, cfg: PhotometricConfig, valid: Tensor | N
     return mask, w
 
 
-def photometric_residual(render: Tensor, gt: Tensor, cfg: PhotometricConfig, a, b) -> tuple[Tensor, Tensor]:
-    """The first steps of the photometric term, in the spec's order.
-
-    Returns ``(x, r)``: ``x = clamp(exp(a)·I_R + b, 0, 1)`` (what SSIM sees) and the per-pixel residual
-    ``r = |T(x) − T(I_GT)|`` with T the ``loss`` transform (Reinhard or identity).
-    """
-    T = PIXEL_TRANSFORMS[cfg.loss]
-    x = torch.clamp(exposure_affine(render, a, b), 0.0, 1.0)
-    return x, torch.abs(T(x) - T(gt))
-
-
-def _combine(l_photo: Tensor, x: Tensor, gt: Tensor, cfg: PhotometricConfig, valid) -> tuple[Tensor, Tensor | None]:
-    """λ·L_SSIM + (1 − λ)·L_photo with the SSIM term on; plain L_photo with it off (no (1 − λ) factor,
+def _with_ssim(l_photo: Tensor, x: Tensor, gt: Tensor, cfg: PhotometricConfig, valid) -> tuple[Tensor, Tensor | None]:
+    """:func:`ssim_combination` with the SSIM term on; plain L_photo with it off (no (1 − λ) factor,
     so ``ssim_term=false`` is exactly MonoGS's colour term — DESIGN.md weights the photometric part by
     (1 − λ) only together with the SSIM term)."""
     if not cfg.ssim_term:
         return l_photo, None
-    l_ssim = ssim_dissimilarity(tonemap_for_ssim(x, cfg.bitdepth), tonemap_for_ssim(gt, cfg.bitdepth), valid)
-    return cfg.lam * l_ssim + (1.0 - cfg.lam) * l_photo, l_ssim
+    l_ssim = ssim_loss(x, gt, cfg.bitdepth, valid)
+    return ssim_combination(l_photo, l_ssim, cfg.lam), l_ssim
 
 
 def tracking_photometric_loss(
@@ -353,15 +376,10 @@ def tracking_photometric_loss(
     (mean w over kept pixels; 1 for ``weighting=none``), ``l_photo`` and ``l_ssim`` (½(1 − SSIM), NaN-free,
     None when the SSIM term is off), as floats.
     """
-    x, r = photometric_residual(render, gt, cfg, a, b)
-    if opacity is not None:
-        op = opacity if opacity.ndim != 2 else opacity[None]
-        r = r * op
+    x = exposure_corrected_render(render, a, b)
     mask, w = pixel_weights if pixel_weights is not None else tracking_pixel_weights(gt, cfg, valid)
-    if w is not None:
-        r = r * w
-    l_photo = _masked_mean(r, mask)
-    loss, l_ssim = _combine(l_photo, x, gt, cfg, valid)
+    l_photo = PHOTOMETRIC_LOSSES[cfg.loss](x, gt, mask, opacity=opacity, weight=w)
+    loss, l_ssim = _with_ssim(l_photo, x, gt, cfg, valid)
     with torch.no_grad():
         n_kept = mask.sum()
         mean_w = (w * mask).sum() / n_kept.clamp_min(1) if w is not None else torch.ones(())
@@ -382,10 +400,10 @@ def mapping_photometric_loss(
     ``valid=rgb_boundary_mask(gt)`` to reproduce it). Same order as tracking; exposure a, b as the
     keyframe's (MonoGS skips the affine in its initial map optimisation: pass a = b = 0).
     """
-    x, r = photometric_residual(render, gt, cfg, a, b)
-    v = _as_mask(valid, r)
-    l_photo = _masked_mean(r, v)
-    loss, l_ssim = _combine(l_photo, x, gt, cfg, valid)
+    x = exposure_corrected_render(render, a, b)
+    v = _as_mask(valid, x)
+    l_photo = PHOTOMETRIC_LOSSES[cfg.loss](x, gt, v)
+    loss, l_ssim = _with_ssim(l_photo, x, gt, cfg, valid)
     with torch.no_grad():
         frac = 1.0 if v is None else float(v.sum()) / float(v[..., 0:1, :, :].numel())
         stats = {"masked_fraction": frac, "mean_weight": 1.0, "l_photo": float(l_photo),

@@ -1,36 +1,97 @@
-"""Pieces shared by the SplaTAM-style and Gaussian-SLAM-style backbones (``backbones/splatam.py``,
-``backbones/gaussian_slam.py``): frame views, constant-velocity pose initialisation, the "best pose kept"
-tracking loop, motion tests, overlap keyframe selection and the run bookkeeping both expose.
+"""The base of the Gaussian-map backbones (``monogs``, ``splatam``, ``gaussian_slam``): what they share.
 
-Both upstream systems (spla-tam/SplaTAM ``scripts/splatam.py``, VladimirYugay/Gaussian-SLAM
-``src/entities/tracker.py``) track the same way: start from a constant-velocity prediction, run a fixed number of
-Adam steps on the camera pose alone and return the pose with the lowest loss seen. They differ in what the loss
-masks and weights, which the backbones pass in as a closure.
+- :func:`photometric_config`: the HDR-module switches of the composed config (``loss``, ``param``,
+  ``weighting``, ``ssim_term``, ``bitdepth``) as ``rawslam_exp.hdr.loss`` takes them;
+- :class:`View`: a frame's pose increment and exposure affine as trainable leaves, its GT and visibility;
+- :class:`GaussianBackboneBase`: device/dtype/rasterizer plumbing, rendering at the bit depth's alpha threshold
+  (``rawslam_exp.hdr.bitdepth.alpha_threshold_for_bits``), iteration scaling (``engine.iteration_scale``), map
+  construction from the ``param`` switch, per-frame bookkeeping, evaluation renders and the result;
+- helpers more than one backbone uses: the constant-velocity start and the "best pose kept" tracking loop of
+  the SplaTAM- and Gaussian-SLAM-style backbones.
 
-The photometric part of every loss is the HDR module's (``rawslam_exp.hdr.loss``) with the run's ``loss``,
-``param``, ``weighting``, ``ssim_term`` and ``bitdepth`` switches, built by :func:`backbones.monogs.photometric_config`;
-renders use the bit depth's alpha threshold (``rawslam_exp.config.alpha_threshold_for_bits``).
+Both of those upstream systems (spla-tam/SplaTAM ``scripts/splatam.py``, VladimirYugay/Gaussian-SLAM
+``src/entities/tracker.py``) track the same way: start from a constant-velocity prediction, run a fixed number
+of Adam steps on the camera pose alone and return the pose with the lowest loss seen. They differ in what the
+loss masks and weights, which the backbones pass in as a closure.
+
+Each backbone file holds only what makes it that backbone; backbones share this module and
+``backbones.schemas``, never each other.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
+from dataclasses import dataclass
 from typing import Any, Callable, Iterable
 
 import numpy as np
 import torch
 
 from backbones import Backbone, BackboneResult, BackboneStopped
-from backbones.monogs import MonoGSBackbone, View, _s, photometric_config
-from rawslam_exp.config import alpha_threshold_for_bits
+from rawslam_exp.config import choice_str
 from rawslam_exp.data.frame import Frame
-from rawslam_exp.engine.gaussians import GaussianMap, MapLearningRates, backproject_pixels
+from rawslam_exp.engine.camera import apply_pose_delta
+from rawslam_exp.engine.gaussians import GaussianMap, MapLearningRates
 from rawslam_exp.engine.render import RenderOutput, rasterize
+from rawslam_exp.hdr.bitdepth import alpha_threshold_for_bits
 from rawslam_exp.hdr.color import make_color_param
-from rawslam_exp.hdr.loss import rgb_boundary_mask, tracking_pixel_weights
+from rawslam_exp.hdr.loss import PhotometricConfig, mapping_photometric_loss, rgb_boundary_mask, tracking_pixel_weights
 
 
-# ------------------------------------------------------------------------------------------------ geometry
+def photometric_config(cfg) -> PhotometricConfig:
+    """The HDR-module switches of the composed config, as the loss functions take them."""
+    bb = cfg.backbone
+    return PhotometricConfig(
+        loss=choice_str(cfg.loss.name), weighting=choice_str(cfg.weighting.name), ssim_term=bool(cfg.ssim_term),
+        bitdepth=int(cfg.bitdepth.bits), rgb_boundary_threshold=float(cfg.weighting.rgb_boundary_threshold),
+        edge_threshold=float(cfg.weighting.edge_threshold), scharr_eps=float(cfg.weighting.eps),
+        scharr_floor=float(cfg.weighting.floor), tracking_alpha=float(bb.tracking.alpha),
+        mapping_alpha=float(bb.mapping.alpha), isotropy_weight=float(bb.mapping.isotropy_weight))
+
+
+def color_param_kwargs(cfg) -> dict:
+    """Constructor arguments of the ``param`` switch's colour parameterisation (``param.*``)."""
+    kw: dict[str, Any] = {"lr": float(cfg.param.feature_lr)}
+    if choice_str(cfg.param.name) == "mlp":
+        kw.update(latent_dim=int(cfg.param.mlp.latent_dim), hidden=int(cfg.param.mlp.hidden),
+                  module_lr=float(cfg.param.mlp.lr))
+    return kw
+
+
+@dataclass
+class View:
+    """A frame the backend may optimise against: its pose and exposure as leaves, its GT, its visibility."""
+
+    index: int
+    w2c: torch.Tensor  # (4, 4), updated in place by folding increments
+    rot: torch.Tensor  # (3,) SE(3) increment leaves (MonoGS cam_rot_delta / cam_trans_delta)
+    trans: torch.Tensor
+    a: torch.Tensor  # (1,) exposure affine exp(a)·I + b
+    b: torch.Tensor
+    image: torch.Tensor
+    depth: torch.Tensor
+    rgb_mask: torch.Tensor  # MonoGS rgb_boundary mask, (1, H, W) bool
+    visibility: torch.Tensor | None = None  # (N,) bool: Gaussians seen from this keyframe
+
+    def tau(self) -> torch.Tensor:
+        return torch.cat([self.trans, self.rot])
+
+    def posed_w2c(self) -> torch.Tensor:
+        return apply_pose_delta(self.w2c, self.tau())
+
+    @torch.no_grad()
+    def fold_increment(self) -> float:
+        """MonoGS ``update_pose``: w2c ← exp(tau)·w2c, tau ← 0; returns |tau| for the convergence test."""
+        tau = self.tau()
+        norm = float(tau.norm())
+        self.w2c.copy_(apply_pose_delta(self.w2c, tau))
+        self.rot.zero_()
+        self.trans.zero_()
+        return norm
+
+
+# ------------------------------------------------------------------------------------------------ tracking
 def constant_velocity_w2c(w2c_prev: np.ndarray, w2c_prev2: np.ndarray) -> np.ndarray:
     """Constant-velocity prediction: repeat the last relative motion, ``w2c_t = (w2c_{t-1} w2c_{t-2}⁻¹) w2c_{t-1}``.
 
@@ -42,61 +103,6 @@ def constant_velocity_w2c(w2c_prev: np.ndarray, w2c_prev2: np.ndarray) -> np.nda
     out = delta @ w2c_prev
     out[3] = (0.0, 0.0, 0.0, 1.0)
     return out
-
-
-def relative_motion(c2w_a: np.ndarray, c2w_b: np.ndarray) -> tuple[float, float]:
-    """(rotation angle in degrees, translation distance in metres) between two camera-to-world poses."""
-    R = c2w_a[:3, :3].T @ c2w_b[:3, :3]
-    cos = float(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0))
-    return math.degrees(math.acos(cos)), float(np.linalg.norm(c2w_a[:3, 3] - c2w_b[:3, 3]))
-
-
-def exceeds_motion(c2w_a: np.ndarray, c2w_b: np.ndarray, rot_deg: float, trans_m: float) -> bool:
-    """Gaussian-SLAM ``exceeds_motion_thresholds``: rotation > ``rot_deg`` or translation > ``trans_m``."""
-    angle, dist = relative_motion(c2w_a, c2w_b)
-    return angle > rot_deg or dist > trans_m
-
-
-def overlap_keyframes(depth: torch.Tensor, w2c: torch.Tensor, K: torch.Tensor, keyframes: list["View"], k: int,
-                      *, pixels: int, edge: float, rng: np.random.Generator) -> list[int]:
-    """SplaTAM ``keyframe_selection_overlap``: back-project ``pixels`` random valid-depth pixels of the current
-    frame, project them into every keyframe, keep the keyframes that see any of them (more than ``edge`` px inside
-    the border, in front of the camera) and return ``k`` of those, in random order (positions in ``keyframes``)."""
-    H, W = depth.shape[-2:]
-    d = depth.reshape(H, W)
-    valid = torch.nonzero(d > 0)
-    if valid.numel() == 0 or not keyframes or k <= 0:
-        return []
-    pick = torch.as_tensor(rng.integers(0, valid.shape[0], size=int(pixels)), device=valid.device)
-    vu = valid[pick]
-    v, u = vu[:, 0].to(d.dtype), vu[:, 1].to(d.dtype)
-    pts = backproject_pixels(u, v, d[vu[:, 0], vu[:, 1]], K, torch.linalg.inv(w2c))
-    seen = []
-    for pos, kf in enumerate(keyframes):
-        cam = pts @ kf.w2c[:3, :3].T + kf.w2c[:3, 3]
-        z = cam[:, 2]
-        proj = cam @ K.T
-        x, y = proj[:, 0] / (z + 1e-5), proj[:, 1] / (z + 1e-5)
-        inside = (x > edge) & (x < W - edge) & (y > edge) & (y < H - edge) & (z > 0)
-        if float(inside.to(d.dtype).mean()) > 0.0:
-            seen.append(pos)
-    return [int(i) for i in rng.permutation(np.asarray(seen, dtype=int))[:k]]
-
-
-# ------------------------------------------------------------------------------------------------- losses
-def weighted_depth_l1(render_depth: torch.Tensor, gt_depth: torch.Tensor, mask: torch.Tensor,
-                      weight: torch.Tensor | None = None) -> torch.Tensor:
-    """``Σ m·w·|D_R − D_GT| / Σ m`` over the kept pixels ``m`` (GT depth > 0 ∧ ``mask``), ``w`` = 1 when None.
-
-    The per-pixel mean of Gaussian-SLAM's ``(α³·|D_R − D_GT|·mask).sum()`` (``Tracker.compute_losses``): the same
-    normalisation as the weighted photometric term of ``rawslam_exp.hdr.loss``, so the two stay comparable.
-    """
-    gt = gt_depth.reshape(-1)
-    m = (mask.reshape(-1).to(torch.bool) & (gt > 0)).to(gt.dtype)
-    r = torch.abs(render_depth.reshape(-1) - gt)
-    if weight is not None:
-        r = r * weight.reshape(-1)
-    return (r * m).sum() / m.sum().clamp_min(1.0)
 
 
 def track_keep_best(view: View, optimizer: torch.optim.Optimizer, iters: int,
@@ -138,17 +144,18 @@ def track_keep_best(view: View, optimizer: torch.optim.Optimizer, iters: int,
 
 # -------------------------------------------------------------------------------------------- base class
 class GaussianBackboneBase(Backbone):
-    """Engine plumbing and run bookkeeping of the two backbones (not a backbone by itself).
+    """Engine plumbing and run bookkeeping of the Gaussian-map backbones (not a backbone by itself).
 
-    Subclasses set ``self.maps`` access through :meth:`_map_for` and implement ``process``.
+    Subclasses give their maps through :meth:`_maps` / :meth:`_map_for` and implement ``process``, ending it
+    with :meth:`_record`.
     """
 
     def __init__(self, cfg, scene_info, seed):
         super().__init__(cfg, scene_info, seed)
         self.bb = cfg.backbone
-        self.device = torch.device(_s(cfg.engine.device))
-        self.dtype = torch.float64 if _s(cfg.engine.dtype) == "float64" else torch.float32
-        self.impl = _s(cfg.engine.rasterizer)
+        self.device = torch.device(choice_str(cfg.engine.device))
+        self.dtype = torch.float64 if choice_str(cfg.engine.dtype) == "float64" else torch.float32
+        self.impl = choice_str(cfg.engine.rasterizer)
         self.alpha_threshold = alpha_threshold_for_bits(int(cfg.bitdepth.bits))
         self.pcfg = photometric_config(cfg)
         self.K = scene_info.K.to(self.device, self.dtype)
@@ -157,7 +164,7 @@ class GaussianBackboneBase(Backbone):
         self.rng = np.random.default_rng(int(seed))
         torch.manual_seed(int(seed))
         self.iteration_scale = float(cfg.engine.get("iteration_scale", 1.0))
-        self.exposure = bool(self.bb.tracking.exposure)
+        self.exposure = self._exposure_trainable()
         self.est_w2c: dict[int, np.ndarray] = {}
         self.frame_order: list[int] = []
         self.kf_indices: list[int] = []
@@ -165,15 +172,22 @@ class GaussianBackboneBase(Backbone):
         self.mapping_s = 0.0
         self.log: list[dict[str, Any]] = []
         self.early_stop: str | None = None
+        self.color_refinement_iters = int(cfg.eval.color_refinement_iters)
+        self.color_refinement_done = False
 
     # ---------------------------------------------------------------------------------------------- helpers
+    def _exposure_trainable(self) -> bool:
+        """Whether the per-frame exposure affine a, b is optimised (``backbone.tracking.exposure``)."""
+        return bool(self.bb.tracking.exposure)
+
     def _iters(self, n) -> int:
         """An iteration count scaled by ``engine.iteration_scale`` (debug=smoke), never below 1 unless 0."""
         n = int(n)
         return 0 if n == 0 else max(1, int(round(n * self.iteration_scale)))
 
-    def _new_map(self, isotropic: bool, lrs: MapLearningRates) -> GaussianMap:
-        color_param = make_color_param(_s(self.cfg.param.name), **MonoGSBackbone._color_param_kwargs(self.cfg))
+    def _new_map(self, isotropic: bool = False, lrs: MapLearningRates | None = None) -> GaussianMap:
+        """An empty map with the ``param`` switch's colours (``lrs`` None: MonoGS's rates)."""
+        color_param = make_color_param(choice_str(self.cfg.param.name), **color_param_kwargs(self.cfg))
         return GaussianMap(color_param, device=self.device, dtype=self.dtype, isotropic=isotropic, lrs=lrs)
 
     @staticmethod
@@ -184,12 +198,13 @@ class GaussianBackboneBase(Backbone):
                                 spatial_lr_scale=1.0)
 
     def _render(self, gmap: GaussianMap, w2c: torch.Tensor, acts: dict | None = None) -> RenderOutput:
+        """Rasterize ``gmap`` (or its precomputed activations ``acts``) at the run's alpha threshold."""
         acts = acts if acts is not None else gmap.activated()
         return rasterize(acts["means"], acts["quats"], acts["scales"], acts["opacities"], acts["colors"],
                          w2c, self.K, self.W, self.H, alpha_threshold=self.alpha_threshold, impl=self.impl)
 
     def _view(self, frame: Frame, w2c: torch.Tensor) -> View:
-        """A frame's pose increment (trainable) and exposure affine (trainable only with ``tracking.exposure``)."""
+        """A frame's pose increment (trainable) and exposure affine (trainable when :meth:`_exposure_trainable`)."""
         leaf = lambda n, grad: torch.zeros(n, dtype=self.dtype, device=self.device, requires_grad=grad)  # noqa: E731
         image = frame.image.to(self.device, self.dtype)
         return View(index=frame.index, w2c=w2c.clone(), rot=leaf(3, True), trans=leaf(3, True),
@@ -251,6 +266,43 @@ class GaussianBackboneBase(Backbone):
     def _map_for(self, index: int) -> GaussianMap:
         raise NotImplementedError
 
+    def _extra(self) -> dict[str, Any]:
+        return {}
+
+    def _refinement_views(self) -> list[tuple[GaussianMap, View]]:
+        """(map, keyframe) pairs colour refinement draws from: every keyframe with the map it was mapped into."""
+        raise NotImplementedError
+
+    def _refinement_optimizer(self, gmap: GaussianMap) -> torch.optim.Optimizer:
+        """The optimiser colour refinement steps (a fresh Adam; MonoGS reuses its map optimiser: it overrides)."""
+        return gmap.make_optimizer()
+
+    def refine_colors(self, iters: int) -> int:
+        """MonoGS ``BackEnd.color_refinement`` (``utils/slam_backend.py``), run once after the last frame and
+        before the evaluation renders when ``eval.color_refinement_iters`` > 0 (MonoGS: 26000; scaled by
+        ``engine.iteration_scale``): each iteration maps one keyframe drawn at random, all Gaussian parameters
+        trained, the poses fixed, photometric loss only (no depth), the SSIM term always on (MonoGS
+        ``(1 − λ)·L1 + λ·(1 − SSIM)``; here the run's ``loss`` / ``bitdepth`` photometric term with the module's
+        SSIM) and no exposure affine (MonoGS renders it without). Its time is not in ``mapping_s``: MonoGS
+        measures FPS before it. A non-finite loss ends it and the run (``early_stop``). Returns the iterations run."""
+        pairs = self._refinement_views()
+        if iters <= 0 or not pairs:
+            return 0
+        pcfg = dataclasses.replace(self.pcfg, ssim_term=True)
+        optimizers: dict[int, torch.optim.Optimizer] = {}
+        for it in range(iters):
+            gmap, view = pairs[int(self.rng.integers(len(pairs)))]
+            opt = optimizers.setdefault(id(gmap), self._refinement_optimizer(gmap))
+            out = self._render(gmap, view.w2c.detach())
+            loss, _ = mapping_photometric_loss(out.color, view.image, cfg=pcfg, a=0.0, b=0.0)
+            if not torch.isfinite(loss):
+                self.early_stop = f"non-finite loss in colour refinement iteration {it}"
+                return it
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+        return iters
+
     # ------------------------------------------------------------------------------------------------ public
     def poison_map(self) -> None:
         with torch.no_grad():
@@ -264,15 +316,16 @@ class GaussianBackboneBase(Backbone):
         return {"color": out.color.float().cpu().numpy(),
                 "depth": out.depth.float().cpu().numpy().reshape(self.H, self.W)}
 
-    def _extra(self) -> dict[str, Any]:
-        return {}
-
     def result(self, render_indices: Iterable[int] | Callable[[list[int]], Iterable[int]] = ()) -> BackboneResult:
         if callable(render_indices):
             render_indices = render_indices(list(self.kf_indices))
         est = np.stack([np.linalg.inv(self.est_w2c[i]) for i in self.frame_order]) if self.frame_order \
             else np.zeros((0, 4, 4))
         finite = bool(np.isfinite(est).all()) and all(m.is_finite() for m in self._maps())
+        if finite and self.frame_order and not self.color_refinement_done:
+            self.color_refinement_done = True
+            self.refine_colors(self._iters(self.color_refinement_iters))
+            finite = all(m.is_finite() for m in self._maps())
         renders = {}
         if finite and self.frame_order:
             renders = {int(i): self.render(int(i)) for i in render_indices if int(i) in self.est_w2c}
