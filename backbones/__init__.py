@@ -64,6 +64,8 @@ class BackboneResult:
     finite: bool = True
     renders_map: bool = True  # False for backbones without a renderable map: rendering metrics are absent
     extra: dict[str, Any] = field(default_factory=dict)
+    #: run-level metrics the backbone computes itself, logged as they are (``mean_pixel_weight``, ``kept_fraction``)
+    metrics: dict[str, float] = field(default_factory=dict)
 
     @property
     def n_frames(self) -> int:

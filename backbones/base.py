@@ -34,20 +34,28 @@ from rawslam_exp.data.frame import Frame
 from rawslam_exp.engine.camera import apply_pose_delta
 from rawslam_exp.engine.gaussians import GaussianMap, MapLearningRates
 from rawslam_exp.engine.render import RenderOutput, rasterize
-from rawslam_exp.hdr.bitdepth import alpha_threshold_for_bits
+from rawslam_exp.hdr.bitdepth import alpha_threshold_for_bits, mask_thresholds
 from rawslam_exp.hdr.color import make_color_param
 from rawslam_exp.hdr.loss import PhotometricConfig, mapping_photometric_loss, rgb_boundary_mask, tracking_pixel_weights
 
 
 def photometric_config(cfg) -> PhotometricConfig:
-    """The HDR-module switches of the composed config, as the loss functions take them."""
+    """The HDR-module switches of the composed config, as the loss functions take them.
+
+    MonoGS's RGB boundary threshold and edge-mask ε come in the stream's units: on the 16-bit stream with
+    ``bitdepth.radiance_matched_masks`` they are converted to the radiance of the 8-bit values
+    (``rawslam_exp.hdr.bitdepth.mask_thresholds``), else MonoGS's 0.01 as it is.
+    """
     bb = cfg.backbone
+    rgb_threshold, edge_eps = mask_thresholds(int(cfg.bitdepth.bits), bool(cfg.bitdepth.radiance_matched_masks),
+                                              float(cfg.weighting.rgb_boundary_threshold), PhotometricConfig.edge_eps)
     return PhotometricConfig(
         loss=choice_str(cfg.loss.name), weighting=choice_str(cfg.weighting.name), ssim_term=bool(cfg.ssim_term),
-        bitdepth=int(cfg.bitdepth.bits), rgb_boundary_threshold=float(cfg.weighting.rgb_boundary_threshold),
+        bitdepth=int(cfg.bitdepth.bits), rgb_boundary_threshold=rgb_threshold, edge_eps=edge_eps,
         edge_threshold=float(cfg.weighting.edge_threshold), scharr_eps=float(cfg.weighting.eps),
         scharr_floor=float(cfg.weighting.floor), tracking_alpha=float(bb.tracking.alpha),
-        mapping_alpha=float(bb.mapping.alpha), isotropy_weight=float(bb.mapping.isotropy_weight))
+        mapping_alpha=float(bb.mapping.alpha), isotropy_weight=float(bb.mapping.isotropy_weight),
+        clamp_render=bool(cfg.loss.clamp_render), normalize=choice_str(cfg.loss.normalize))
 
 
 def color_param_kwargs(cfg) -> dict:
@@ -55,7 +63,7 @@ def color_param_kwargs(cfg) -> dict:
     kw: dict[str, Any] = {"lr": float(cfg.param.feature_lr)}
     if choice_str(cfg.param.name) == "mlp":
         kw.update(latent_dim=int(cfg.param.mlp.latent_dim), hidden=int(cfg.param.mlp.hidden),
-                  module_lr=float(cfg.param.mlp.lr))
+                  module_lr=float(cfg.param.mlp.lr), residual=bool(cfg.param.mlp.residual))
     return kw
 
 
@@ -269,6 +277,17 @@ class GaussianBackboneBase(Backbone):
     def _extra(self) -> dict[str, Any]:
         return {}
 
+    def _run_metrics(self) -> dict[str, float]:
+        """Run means of the tracking term's per-frame ``mean_weight`` and ``masked_fraction`` (``frames.csv``) as
+        ``mean_pixel_weight`` and ``kept_fraction``: with ``loss.normalize=all_pixels`` the photometric term scales
+        with both against the depth term. Absent when no frame was tracked."""
+        out = {}
+        for key, name in (("mean_weight", "mean_pixel_weight"), ("masked_fraction", "kept_fraction")):
+            values = [float(r[key]) for r in self.log if r.get(key) is not None]
+            if values:
+                out[name] = float(np.mean(values))
+        return out
+
     def _refinement_views(self) -> list[tuple[GaussianMap, View]]:
         """(map, keyframe) pairs colour refinement draws from: every keyframe with the map it was mapped into."""
         raise NotImplementedError
@@ -332,4 +351,5 @@ class GaussianBackboneBase(Backbone):
         return BackboneResult(est_c2w=est, frame_indices=list(self.frame_order), keyframes=list(self.kf_indices),
                               renders=renders, n_gaussians=sum(len(m) for m in self._maps()),
                               tracking_s=self.tracking_s, mapping_s=self.mapping_s, frame_log=self.log,
-                              early_stop_reason=self.early_stop, finite=finite, extra=self._extra())
+                              early_stop_reason=self.early_stop, finite=finite, extra=self._extra(),
+                              metrics=self._run_metrics())

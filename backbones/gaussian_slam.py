@@ -31,7 +31,8 @@ Through the HDR module: photometric terms from ``rawslam_exp.hdr.loss`` (``loss`
 threshold in every render.
 
 Deviations, on purpose: frame 1 is tracked (upstream takes frames 0 and 1 from the GT; we give a backbone no GT
-beyond frame 0); per-pixel means instead of sums (ratios kept in ``tracking.alpha``/``mapping.alpha``); the
+beyond frame 0); sums divided by the pixel count (``loss.normalize``; ratios kept in ``tracking.alpha`` /
+``mapping.alpha``); the
 kept pose is the one its loss was evaluated at; the doubling test compares total losses (upstream colour and
 depth separately); no Canny edge seeding, no statistical outlier filter, no neighbour-radius test
 (``new_points_radius`` 1e-4 m rejects almost nothing), scales from neighbours among the new points only;
@@ -53,7 +54,7 @@ from rawslam_exp.data.frame import Frame
 from rawslam_exp.engine.camera import c2w_to_w2c, w2c_to_c2w
 from rawslam_exp.engine.gaussians import GaussianMap
 from rawslam_exp.engine.render import RenderOutput
-from rawslam_exp.hdr.loss import mapping_loss, scharr_gradient_magnitude, tracking_photometric_loss
+from rawslam_exp.hdr.loss import mapping_loss, masked_mean, scharr_gradient_magnitude, tracking_photometric_loss
 
 
 def relative_motion(c2w_a: np.ndarray, c2w_b: np.ndarray) -> tuple[float, float]:
@@ -70,18 +71,19 @@ def exceeds_motion(c2w_a: np.ndarray, c2w_b: np.ndarray, rot_deg: float, trans_m
 
 
 def weighted_depth_l1(render_depth: torch.Tensor, gt_depth: torch.Tensor, mask: torch.Tensor,
-                      weight: torch.Tensor | None = None) -> torch.Tensor:
-    """``Σ m·w·|D_R − D_GT| / Σ m`` over the kept pixels ``m`` (GT depth > 0 ∧ ``mask``), ``w`` = 1 when None.
+                      weight: torch.Tensor | None = None, normalize: str = "all_pixels") -> torch.Tensor:
+    """``Σ m·w·|D_R − D_GT|`` over the kept pixels ``m`` (GT depth > 0 ∧ ``mask``), ``w`` = 1 when None, divided
+    by all pixels or by the kept ones (``loss.normalize``, :func:`rawslam_exp.hdr.loss.masked_mean`).
 
-    The per-pixel mean of Gaussian-SLAM's ``(α³·|D_R − D_GT|·mask).sum()`` (``Tracker.compute_losses``): the same
-    normalisation as the weighted photometric term of ``rawslam_exp.hdr.loss``, so the two stay comparable.
+    Gaussian-SLAM's ``(α³·|D_R − D_GT|·mask).sum()`` (``Tracker.compute_losses``) up to a constant with
+    ``all_pixels``: the same normalisation as the weighted photometric term, so the two stay comparable.
     """
-    gt = gt_depth.reshape(-1)
-    m = (mask.reshape(-1).to(torch.bool) & (gt > 0)).to(gt.dtype)
-    r = torch.abs(render_depth.reshape(-1) - gt)
+    gt = gt_depth.reshape(1, -1)
+    m = mask.reshape(1, -1).to(torch.bool) & (gt > 0)
+    r = torch.abs(render_depth.reshape(1, -1) - gt)
     if weight is not None:
-        r = r * weight.reshape(-1)
-    return (r * m).sum() / m.sum().clamp_min(1.0)
+        r = r * weight.reshape(1, -1)
+    return masked_mean(r[None], m[None], normalize)
 
 
 def view_distribution(n_views: int, current_share: float) -> np.ndarray:
@@ -146,7 +148,7 @@ class GaussianSLAMBackbone(GaussianBackboneBase):
         base_mask, w = base
         photo, stats = tracking_photometric_loss(out.color, view.image, cfg=self.pcfg, a=view.a, b=view.b,
                                                  opacity=weight, valid=valid, pixel_weights=(base_mask & valid, w))
-        l_depth = weighted_depth_l1(out.depth, view.depth, valid, weight)
+        l_depth = weighted_depth_l1(out.depth, view.depth, valid, weight, self.pcfg.normalize)
         loss = float(tr.alpha) * photo + (1.0 - float(tr.alpha)) * l_depth
         stats["l_depth"] = float(l_depth.detach())
         stats["mean_alpha_weight"] = float(weight.detach().mean())

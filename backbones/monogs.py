@@ -69,6 +69,10 @@ class MonoGSBackbone(GaussianBackboneBase):
 
     # ------------------------------------------------------------------------------------------------- map
     def _add_gaussians(self, view: View, downsample: int) -> int:
+        """Seed from valid depth where the GT passes the RGB boundary mask: MonoGS ``add_new_keyframe`` zeroes the
+        depth of pixels whose channel sum is ≤ ``rgb_boundary_threshold`` before seeding (``initial_depth[~valid_rgb]
+        = 0``), so the threshold — in the stream's units with ``bitdepth.radiance_matched_masks`` — drops dark
+        pixels from seeding as from tracking."""
         valid = view.rgb_mask.reshape(self.H, self.W) & (view.depth > 0)
         n = self.map.add_from_depth(view.image, view.depth, self.K, w2c_to_c2w(view.w2c.detach()),
                                     downsample=downsample, mask=valid,
@@ -191,6 +195,9 @@ class MonoGSBackbone(GaussianBackboneBase):
             create = check_time and ratio < float(kcfg.overlap)
         if self.schedule == "per_keyframe":  # MonoGS single_thread
             create = check_time and create
+        gap = self.cfg.engine.max_keyframe_gap  # debug=smoke: enough keyframes for every metric
+        if gap is not None and idx - last.index >= int(gap):
+            create = True
         return create
 
     def _add_to_window(self, idx: int, vis: torch.Tensor) -> None:

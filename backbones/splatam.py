@@ -23,9 +23,10 @@ Through the HDR module: the photometric terms are ``rawslam_exp.hdr.loss``'s (``
 ``bitdepth``, ``weighting``; tracking adds the silhouette mask to the weighting's mask), colours are the
 ``param`` switch's, every render uses the bit depth's alpha threshold.
 
-Deviations, on purpose: losses are per-pixel means, not sums (the colour : depth ratio is kept through
-``tracking.alpha`` / ``mapping.alpha``; Adam does not see the overall scale, and a mean does not reward a pose
-for seeing fewer pixels when the best pose is picked); the SSIM term is the module's ½(1 − SSIM) on tonemapped
+Deviations, on purpose: losses are sums divided by the pixel count (``loss.normalize=all_pixels``, upstream's
+sums up to a constant; the colour : depth ratio is kept through ``tracking.alpha`` / ``mapping.alpha``), or
+per-kept-pixel means with ``loss.normalize=kept_pixels`` (which do not reward a pose for seeing fewer pixels
+when the best pose is picked); the SSIM term is the module's ½(1 − SSIM) on tonemapped
 images; the kept pose is the one the lowest loss was evaluated at (upstream keeps the pose after that step);
 ``weighting=none`` adds no image mask (SplaTAM has none; ``tracking.monogs_masks=true`` adds MonoGS's); no
 exposure affine unless ``tracking.exposure=true`` (SplaTAM has none; a, b stay 0 and are logged as such).
@@ -106,7 +107,7 @@ class SplaTAMBackbone(GaussianBackboneBase):
         base_mask, w = base
         photo, stats = tracking_photometric_loss(out.color, view.image, cfg=self.pcfg, a=view.a, b=view.b,
                                                  opacity=None, valid=mask, pixel_weights=(base_mask & mask, w))
-        l_depth = depth_l1(out.depth, view.depth, mask[0])
+        l_depth = depth_l1(out.depth, view.depth, mask[0], self.pcfg.normalize)
         loss = float(tr.alpha) * photo + (1.0 - float(tr.alpha)) * l_depth
         stats["l_depth"] = float(l_depth.detach())
         stats["silhouette_fraction"] = float(sil.to(torch.float32).mean())

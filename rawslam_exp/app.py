@@ -19,7 +19,7 @@ from omegaconf import DictConfig, OmegaConf
 from rich.table import Table
 from rich.tree import Tree
 
-from rawslam_exp.config import CONF_DIR
+from rawslam_exp.config import CONF_DIR, knob_params
 from rawslam_exp.hdr.bitdepth import alpha_threshold_for_bits
 from rawslam_exp.console import console
 
@@ -135,6 +135,7 @@ def contract_params(cfg: DictConfig, *, config_hash: str, scene) -> dict[str, st
         "n_frames_stream": _s(len(scene.frames)),
         "scene.synth": synth_knobs(cfg),
     }
+    params.update(knob_params(cfg))
     bb = OmegaConf.to_container(cfg.backbone, resolve=True, enum_to_str=True)
     bb.pop("name", None)
     _flatten("backbone", bb, params)

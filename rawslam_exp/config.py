@@ -26,6 +26,11 @@ class ParamName(str, Enum):
     mlp = "mlp"
 
 
+class NormalizeName(str, Enum):
+    all_pixels = "all_pixels"
+    kept_pixels = "kept_pixels"
+
+
 class WeightingName(str, Enum):
     none = "none"
     scharr = "scharr"
@@ -65,6 +70,11 @@ class Fault(str, Enum):
 @dataclass
 class LossConfig:
     name: LossName = LossName.l1
+    # true: clamp exp(a)·I + b to [0, 1] before the L1 / Reinhard residual (the old behaviour); MonoGS does not
+    # (the SSIM term's tonemap clips either way)
+    clamp_render: bool = False
+    # masked sums divided by all pixels (MonoGS) or by the kept pixels (the old behaviour); photometric and depth
+    normalize: NormalizeName = NormalizeName.all_pixels
 
 
 @dataclass
@@ -72,6 +82,8 @@ class MlpConfig:
     latent_dim: int = 8
     hidden: int = 32
     lr: float = 0.001
+    # false: the paper's colour MLP, c = exp(mlp(f)); true: the old residual form c = exp(f[:3] + mlp(f))
+    residual: bool = False
 
 
 @dataclass
@@ -98,6 +110,9 @@ class BitdepthConfig:
     # Recorded so a table can show it; the engine derives the threshold from ``bits`` (1/255 or 1/65535)
     # and refuses a mismatch.
     alpha_threshold: float = 1.0 / 65535.0
+    # true: on the 16-bit stream, MonoGS's RGB boundary threshold and edge-mask eps (8-bit-gamma values) are
+    # converted to the same radiance (rawslam_exp.hdr.bitdepth.radiance_matched_threshold); false: 0.01 as MonoGS
+    radiance_matched_masks: bool = False
 
 
 @dataclass
@@ -132,6 +147,9 @@ class EngineConfig:
     # Multiplies every iteration count of every backbone (at least 1 is kept): debug=smoke shrinks a run
     # without knowing which backbone it drives.
     iteration_scale: float = 1.0
+    # The longest gap between keyframes, in frames, for backbones whose keyframe rule can leave one alone for
+    # a short run (monogs); None: the backbone's own rule. debug=smoke sets it so every metric exists.
+    max_keyframe_gap: Optional[int] = None
 
 
 @dataclass
@@ -220,3 +238,20 @@ def compose(overrides: list[str] | None = None, *, return_hydra_config: bool = F
 def choice_str(value) -> str:
     """A config choice as its string: OmegaConf returns schema enums as Enum members, records store ``.value``."""
     return value.value if isinstance(value, Enum) else str(value)
+
+
+#: Knobs that switch a documented departure from MonoGS / the paper (or the old behaviour) on or off: recorded
+#: as params by their dotted key, beside the contract params (they enter ``config_hash`` with the whole config).
+RECORDED_KNOBS = ("loss.clamp_render", "loss.normalize", "bitdepth.radiance_matched_masks", "param.feature_lr",
+                  "param.mlp.residual", "engine.max_keyframe_gap")
+
+
+def knob_params(cfg) -> dict[str, str]:
+    """``{dotted key: value}`` of :data:`RECORDED_KNOBS` in the composed config, as strings (``None`` → "null")."""
+    from omegaconf import OmegaConf
+
+    out = {}
+    for key in RECORDED_KNOBS:
+        value = OmegaConf.select(cfg, key, default=None)
+        out[key] = "null" if value is None else str(value).lower() if isinstance(value, bool) else choice_str(value)
+    return out

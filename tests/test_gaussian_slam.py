@@ -1,5 +1,6 @@
 """The Gaussian-SLAM-style backbone: the sub-map switch on motion, alpha³-weighted tracking, the best pose kept,
 seeding where alpha < 0.6, the HDR switches, determinism and failure handling (debug=smoke, a few TUM frames)."""
+import dataclasses
 import math
 
 import numpy as np
@@ -103,10 +104,19 @@ def test_tracking_loss_is_weighted_by_alpha_cubed(tum_scene, after_first):
         a3 = out.alpha.reshape(1, bb.H, bb.W) ** 3
         valid = (view.depth > 0)[None].to(a3)
         n = valid.sum()
-        photo = (torch.abs(out.color.clamp(0, 1) - view.image) * a3 * valid).sum() / (3 * n)
-        depth = (torch.abs(out.depth.reshape(1, bb.H, bb.W) - view.depth[None]) * a3 * valid).sum() / n
+        # default (MonoGS): unclamped render, sums over all pixels
+        photo = (torch.abs(out.color - view.image) * a3 * valid).sum() / (3 * bb.H * bb.W)
+        depth = (torch.abs(out.depth.reshape(1, bb.H, bb.W) - view.depth[None]) * a3 * valid).sum() / (bb.H * bb.W)
         alpha = float(bb.bb.tracking.alpha)
     assert float(loss) == pytest.approx(float(alpha * photo + (1 - alpha) * depth), rel=1e-5)
+    default_pcfg = bb.pcfg
+    bb.pcfg = dataclasses.replace(default_pcfg, clamp_render=True, normalize="kept_pixels")  # the old knobs
+    with torch.no_grad():
+        old_loss, _ = bb.tracking_objective(out, view, base)
+        photo = (torch.abs(out.color.clamp(0, 1) - view.image) * a3 * valid).sum() / (3 * n)
+        depth = (torch.abs(out.depth.reshape(1, bb.H, bb.W) - view.depth[None]) * a3 * valid).sum() / n
+    bb.pcfg = default_pcfg
+    assert float(old_loss) == pytest.approx(float(alpha * photo + (1 - alpha) * depth), rel=1e-5)
     # a pixel the map does not cover (alpha ~ 0) contributes ~nothing, however wrong its colour
     empty = out.alpha.reshape(bb.H, bb.W) < 0.05
     assert int(empty.sum()) > 0

@@ -87,6 +87,32 @@ def test_log_gradient_identity_dL_df_equals_dL_dc_times_c():
     assert torch.allclose(f.grad, c_leaf.grad * c_leaf.detach(), rtol=1e-12, atol=1e-15)
 
 
+def test_mlp_has_no_skip_and_residual_knob_keeps_the_old_form():
+    """Paper form (default): c = exp(g(f)) — with g's weights zeroed every colour is exp(0) = 1 whatever the
+    latent; the residual knob's exp(f[:3] + g(f)) then still gives the log colour."""
+    torch.manual_seed(0)
+    rgb = _img(7, (20, 3), 0.01, 2.0)
+    for residual, expected in ((False, torch.ones_like(rgb)), (True, rgb)):
+        p = make_color_param("mlp", residual=residual).double()
+        f = p.init_features(rgb)
+        assert torch.allclose(p.colors(f), rgb, rtol=1e-12)  # both start at the pixel colour
+        with torch.no_grad():
+            for layer in p.mlp:
+                if isinstance(layer, torch.nn.Linear):
+                    layer.weight.zero_()
+                    layer.bias.zero_()
+        assert torch.allclose(p.colors(f), expected, rtol=1e-12)
+    # no skip: the feature gradient passes through g only
+    p = make_color_param("mlp").double()
+    f = p.init_features(rgb).requires_grad_(True)
+    with torch.no_grad():
+        p.mlp[-1].weight.zero_()
+    p.colors(f).sum().backward()
+    assert float(f.grad.abs().max()) == 0.0
+    with pytest.raises(ValueError, match="hidden"):
+        make_color_param("mlp", hidden=4)
+
+
 def test_mlp_initial_output_is_pixel_colour_and_trains():
     torch.manual_seed(0)
     p = make_color_param("mlp", latent_dim=8, hidden=32).double()
@@ -139,9 +165,18 @@ def test_l1_and_reinhard_l1_hand_values_and_valid_mask():
     g = torch.tensor([[[1.0, 1.0], [1.0, 0.0]]], dtype=D64)
     assert l1_loss(r, g) == pytest.approx((1 + 0 + 2 + 0.5) / 4)
     valid = torch.tensor([[True, False], [True, False]])
-    assert l1_loss(r, g, valid) == pytest.approx((1 + 2) / 2)
+    assert l1_loss(r, g, valid, normalize="kept_pixels") == pytest.approx((1 + 2) / 2)
     assert reinhard_l1_loss(r, g) == pytest.approx((0.5 + 0 + 0.25 + 1 / 3) / 4)
-    assert reinhard_l1_loss(r, g, valid[None]) == pytest.approx((0.5 + 0.25) / 2)
+    assert reinhard_l1_loss(r, g, valid[None], normalize="kept_pixels") == pytest.approx((0.5 + 0.25) / 2)
+    # MonoGS's normalisation (the default): the masked sum over ALL pixels
+    assert l1_loss(r, g, valid) == pytest.approx((1 + 2) / 4)
+    assert reinhard_l1_loss(r, g, valid[None]) == pytest.approx((0.5 + 0.25) / 4)
+    # opacity and weight factors, in that order, before the normalisation
+    op = torch.tensor([[0.5, 1.0], [0.25, 1.0]], dtype=D64)
+    w = torch.tensor([[[2.0, 1.0], [4.0, 1.0]]], dtype=D64)
+    assert l1_loss(r, g, valid, opacity=op, weight=w) == pytest.approx((1 * 0.5 * 2 + 2 * 0.25 * 4) / 4)
+    with pytest.raises(ValueError, match="loss.normalize"):
+        l1_loss(r, g, valid, normalize="some_pixels")
 
 
 def test_reinhard_gradient_shrinkage():
@@ -277,34 +312,61 @@ def test_config_validation():
         _cfg(bitdepth=10)
 
 
+def test_no_clamp_by_default_a_render_above_one_gets_a_gradient():
+    """MonoGS: ``exp(a)·I + b`` enters the residual unclamped. Render 1.5 against 0.5: T(1.5) − T(0.5) = 0.6 − 1/3
+    = 4/15, ∂/∂I_R = 1/(1 + 1.5)² / N = 0.16 / N per pixel; the old clamp zeroes that gradient."""
+    g = torch.full((3, 4, 4), 0.5, dtype=D64)
+    r = torch.full((3, 4, 4), 1.5, dtype=D64, requires_grad=True)
+    loss, _ = mapping_photometric_loss(r, g, cfg=_cfg(), a=0.0, b=0.0)
+    assert float(loss.detach()) == pytest.approx(4 / 15, abs=1e-12)
+    loss.backward()
+    assert torch.allclose(r.grad, torch.full_like(r, 0.16 / r.numel()), rtol=1e-12)
+    r.grad = None
+    clamped, _ = mapping_photometric_loss(r, g, cfg=_cfg(clamp_render=True), a=0.0, b=0.0)
+    clamped.backward()
+    assert float(clamped.detach()) == pytest.approx(1 / 6, abs=1e-12) and float(r.grad.abs().max()) == 0.0
+    # the exposure gradient flows through an over-bright render too
+    a = torch.zeros(1, dtype=D64, requires_grad=True)
+    loss, _ = tracking_photometric_loss(r.detach(), g, cfg=_cfg(weighting="scharr"), a=a, b=0.0)
+    loss.backward()
+    assert float(a.grad.abs()) > 0
+    # the SSIM term's tonemap still clips: a render of 1.5 and one of 1.0 look the same to it
+    for bd in (8, 16):
+        assert torch.equal(tonemap_for_ssim(r.detach(), bd), tonemap_for_ssim(torch.ones_like(g), bd))
+
+
 def test_order_clamp_before_reinhard():
-    """render 1.5 → clamp 1 → T = 0.5 against T(0.5) = 1/3: residual 1/6 (Reinhard-then-clamp would give
-    T(1.5) − 1/3 = 0.6 − 1/3 = 4/15)."""
+    """``loss.clamp_render=true``: render 1.5 → clamp 1 → T = 0.5 against T(0.5) = 1/3: residual 1/6
+    (Reinhard-then-clamp would give T(1.5) − 1/3 = 0.6 − 1/3 = 4/15)."""
     r = torch.full((3, 4, 4), 1.5, dtype=D64)
     g = torch.full((3, 4, 4), 0.5, dtype=D64)
-    loss, _ = mapping_photometric_loss(r, g, cfg=_cfg(), a=0.0, b=0.0)
+    loss, _ = mapping_photometric_loss(r, g, cfg=_cfg(clamp_render=True), a=0.0, b=0.0)
     assert float(loss) == pytest.approx(1 / 6, abs=1e-12)
     wrong = float(torch.clamp(reinhard(r), 0, 1).sub(reinhard(g)).abs().mean())
     assert wrong == pytest.approx(4 / 15) and abs(wrong - float(loss)) > 0.05
     # exposure before the clamp: 0.4·exp(log 2) + 0.3 = 1.1 → 1 → T = 0.5
     r2 = torch.full((3, 4, 4), 0.4, dtype=D64)
-    loss2, _ = mapping_photometric_loss(r2, g, cfg=_cfg(), a=math.log(2.0), b=0.3)
+    loss2, _ = mapping_photometric_loss(r2, g, cfg=_cfg(clamp_render=True), a=math.log(2.0), b=0.3)
     assert float(loss2) == pytest.approx(1 / 6, abs=1e-12)
     # l1 applies no transform: |clamp(1.5) − 0.5| = 0.5
-    loss3, _ = mapping_photometric_loss(r, g, cfg=_cfg(loss="l1"), a=0.0, b=0.0)
+    loss3, _ = mapping_photometric_loss(r, g, cfg=_cfg(loss="l1", clamp_render=True), a=0.0, b=0.0)
     assert float(loss3) == pytest.approx(0.5)
 
 
 def test_ssim_sees_clamped_exposure_corrected_render():
     r, g = _img(11, (3, 24, 24), 0.0, 1.4), _img(12, (3, 24, 24))
     a, b = torch.tensor([0.2], dtype=D64), torch.tensor([-0.05], dtype=D64)
-    cfg = _cfg(ssim_term=True, weighting="scharr")
+    cfg = _cfg(ssim_term=True, weighting="scharr", clamp_render=True)
     loss, st = mapping_photometric_loss(r, g, cfg=cfg, a=a, b=b)
     x = torch.clamp(torch.exp(a) * r + b, 0, 1)
     l_ssim = 0.5 * (1 - kornia.metrics.ssim(tonemap_for_ssim(x, 16)[None], tonemap_for_ssim(g, 16)[None], 11).mean())
     l_photo = (reinhard(x) - reinhard(g)).abs().mean()
     assert float(loss) == pytest.approx(float(0.2 * l_ssim + 0.8 * l_photo), rel=1e-10)
     assert st["l_ssim"] == pytest.approx(float(l_ssim)) and st["l_photo"] == pytest.approx(float(l_photo))
+    # default: the residual sees the unclamped render, SSIM the same clipped one
+    loss, st = mapping_photometric_loss(r, g, cfg=_cfg(ssim_term=True, weighting="scharr"), a=a, b=b)
+    l_photo = (reinhard(torch.exp(a) * r + b) - reinhard(g)).abs().mean()
+    assert float(loss) == pytest.approx(float(0.2 * l_ssim + 0.8 * l_photo), rel=1e-10)
 
 
 def test_tracking_scharr_hand_computation_and_stats():
@@ -313,7 +375,7 @@ def test_tracking_scharr_hand_computation_and_stats():
     opacity = _img(15, (1, 16, 20))
     valid = torch.ones(16, 20, dtype=torch.bool)
     valid[:, :5] = False
-    cfg = _cfg(weighting="scharr", ssim_term=False)
+    cfg = _cfg(weighting="scharr", ssim_term=False, clamp_render=True, normalize="kept_pixels")
     a, b = torch.tensor([0.1], dtype=D64), torch.tensor([0.02], dtype=D64)
     loss, st = tracking_photometric_loss(r, g, cfg=cfg, a=a, b=b, opacity=opacity, valid=valid)
     x = torch.clamp(torch.exp(a) * r + b, 0, 1)
@@ -326,12 +388,18 @@ def test_tracking_scharr_hand_computation_and_stats():
     assert st["masked_fraction"] == pytest.approx(13 * 15 / (16 * 20))
     assert st["mean_weight"] == pytest.approx(float((w * m).sum() / m.sum()), rel=1e-6)
     assert st["l_ssim"] is None and st["l_photo"] == pytest.approx(float(loss))
+    # MonoGS's normalisation (default), by hand: Σ over kept pixels and channels / (3·H·W), unclamped render
+    loss, st = tracking_photometric_loss(r, g, cfg=_cfg(weighting="scharr"), a=a, b=b, opacity=opacity, valid=valid)
+    res = (reinhard(torch.exp(a) * r + b) - reinhard(g)).abs() * opacity
+    hand = sum(float(res[c, i, j] * w[0, i, j]) for c in range(3) for i in range(16) for j in range(20) if m[0, i, j])
+    assert float(loss) == pytest.approx(hand / (3 * 16 * 20), rel=1e-6)
+    assert st["masked_fraction"] == pytest.approx(13 * 15 / (16 * 20))
 
 
 def test_tracking_none_uses_monogs_masks_and_ssim_combination():
     r, g = _img(16, (3, 24, 24), 0.0, 1.0), _img(17, (3, 24, 24))
     opacity = torch.ones(24, 24, dtype=D64)
-    cfg = _cfg(weighting="none", loss="l1", ssim_term=True, bitdepth=8)
+    cfg = _cfg(weighting="none", loss="l1", ssim_term=True, bitdepth=8, normalize="kept_pixels")
     loss, st = tracking_photometric_loss(r, g, cfg=cfg, a=0.0, b=0.0, opacity=opacity)
     m = rgb_boundary_mask(g) & monogs_edge_mask(g)
     l_photo = ((r - g).abs() * m).sum() / (3 * m.sum())
@@ -385,12 +453,15 @@ def test_no_nonfinite_gradient_at_zero_one_and_clamp(loss, weighting, ssim, bd):
 def test_depth_l1_and_rgbd_mixes():
     rd = torch.tensor([[1.0, 2.0], [3.0, 5.0]], dtype=D64)
     gd = torch.tensor([[1.5, 0.0], [2.0, 4.0]], dtype=D64)
-    assert float(depth_l1(rd, gd)) == pytest.approx((0.5 + 1 + 1) / 3)
-    assert float(depth_l1(rd[None], gd, torch.tensor([[True, True], [False, True]]))) == pytest.approx(0.75)
+    assert float(depth_l1(rd, gd, normalize="kept_pixels")) == pytest.approx((0.5 + 1 + 1) / 3)
+    keep = torch.tensor([[True, True], [False, True]])
+    assert float(depth_l1(rd[None], gd, keep, normalize="kept_pixels")) == pytest.approx(0.75)
+    assert float(depth_l1(rd, gd)) == pytest.approx((0.5 + 1 + 1) / 4)  # MonoGS: over all pixels
+    assert float(depth_l1(rd[None], gd, keep)) == pytest.approx(1.5 / 4)
 
     g = _img(21, (3, 2, 2), 0.2, 1.0)
     r = _img(22, (3, 2, 2), 0.2, 1.0)
-    cfg = _cfg(weighting="scharr")
+    cfg = _cfg(weighting="scharr", normalize="kept_pixels")
     opacity = torch.tensor([[[1.0, 1.0], [0.5, 0.99]]], dtype=D64)
     lt, st = tracking_loss(r, rd[None], g, gd, cfg=cfg, a=0.0, b=0.0, opacity=opacity)
     photo, _ = tracking_photometric_loss(r, g, cfg=cfg, a=0.0, b=0.0, opacity=opacity)
@@ -403,3 +474,8 @@ def test_depth_l1_and_rgbd_mixes():
     mphoto, _ = mapping_photometric_loss(r, g, cfg=cfg, a=0.0, b=0.0)
     assert float(lm) == pytest.approx(0.9 * float(mphoto) + 0.1 * (0.5 + 1 + 1) / 3 + 10 * 0.03)
     assert sm["l_isotropy"] == pytest.approx(0.03)
+    # MonoGS's normalisation (default): depth also over all pixels, in tracking and mapping
+    lt, st = tracking_loss(r, rd[None], g, gd, cfg=_cfg(weighting="scharr"), a=0.0, b=0.0, opacity=opacity)
+    assert st["l_depth"] == pytest.approx((0.5 + 1.0) / 4)
+    _, sm = mapping_loss(r, rd, g, gd, cfg=_cfg(weighting="scharr"), a=0.0, b=0.0)
+    assert sm["l_depth"] == pytest.approx((0.5 + 1 + 1) / 4)

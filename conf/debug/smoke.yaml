@@ -11,5 +11,8 @@ scene:
 engine:
   width: 80
   iteration_scale: 0.1
+  # 12 frames of gentle motion leave MonoGS's covisibility rule at one keyframe: a keyframe at least every 4th
+  # frame gives three or more, so the keyframe ATE exists (full runs keep the backbone's own rule)
+  max_keyframe_gap: 4
 mlflow:
   experiment: rawslam-debug

@@ -38,6 +38,7 @@ def evaluate_result(result: BackboneResult, scene, *, fail_ate_m: float | None, 
     reasons: dict[str, str] = {}
     metrics: dict[str, float] = {"n_frames": float(result.n_frames), "n_keyframes": float(len(result.keyframes)),
                                  "n_gaussians": float(result.n_gaussians)}
+    metrics.update(result.metrics)  # the backbone's own run means (mean_pixel_weight, kept_fraction)
     if result.n_frames:
         metrics["fps"] = fps(result.n_frames, result.tracking_s, result.mapping_s)
     idx = list(result.frame_indices)

@@ -6,7 +6,8 @@ composites (``colors``). Selected by name through :data:`COLOR_PARAMS` / :func:`
 
 - ``linear``: MonoGS's view-independent SH-DC colour, ``c = max(0.5 + C0·f, 0)``.
 - ``log``: the paper's direct logarithmic parameterisation, ``c = exp(f)``, ``f = log(max(c, 1e-6))``.
-- ``mlp``: an LE3D-style three-layer colour MLP with exponential output (supplementary ablation).
+- ``mlp``: an LE3D-style three-layer colour MLP with exponential activation, ``c = exp(mlp(f))`` (supplementary
+  ablation; ``param.mlp.residual`` restores the older skip form ``exp(f[:3] + mlp(f))``).
 """
 from __future__ import annotations
 
@@ -104,35 +105,62 @@ class LogColor(ColorParam):
 
 
 class MLPColor(ColorParam):
-    """LE3D-style colour MLP with exponential output (``param=mlp``; supplementary "MLP-based color").
+    """LE3D-style colour MLP with exponential activation (``param=mlp``; paper, supplementary "MLP-based color
+    parameterization": "a lightweight three-layer color MLP with exponential activation").
 
-    ``c = exp(f[:, :3] + g(f ⊕ d))`` where ``f`` is a per-Gaussian latent of width ``latent_dim`` (default 8),
-    ``g`` a three-layer MLP (``hidden`` = 32, ReLU) and ``d`` the optional unit view direction
-    (``use_view_dir=False`` by default; pass ``view_dirs=(N, 3)`` to :meth:`colors` when on).
+    Default (``param.mlp.residual=false``, the paper's form): ``c = exp(g(f ⊕ d))``, no skip to the log colour;
+    ``f`` a per-Gaussian latent of width ``latent_dim`` (default 8), ``g`` a three-layer MLP (``hidden`` = 32,
+    ReLU) and ``d`` the optional unit view direction (``use_view_dir=False`` by default; pass
+    ``view_dirs=(N, 3)`` to :meth:`colors` when on). Without pre-training the colours must start right, so the
+    latent starts as ``[log(max(c, 1e-6)), 0, …]`` and ``g`` starts as the identity on its first three inputs,
+    carried through six hidden units as ``relu(x) − relu(−x)`` (exact in floating point); the other hidden
+    units start at the default initialisation with a zero output weight, so they get gradient from the first
+    step. Any layer can then move the colour: no path bypasses the MLP.
 
-    Initialisation without pre-training: the latent is ``[log(max(c, 1e-6)), 0, …]`` and the last layer
-    of ``g`` starts at zero, so the initial output equals the pixel colour exactly (the skip connection
-    carries log c); the MLP then learns a residual in log space jointly with the map. The zero last layer
-    still receives gradient on the first step, and the earlier layers from the second on.
+    ``residual=true`` (the old form, a knob): ``c = exp(f[:, :3] + g(f ⊕ d))`` with a zero-initialised last
+    layer, the skip connection carrying log c.
     """
 
     name = "mlp"
     module_lr = 1e-3
 
     def __init__(self, latent_dim: int = 8, hidden: int = 32, use_view_dir: bool = False, module_lr: float = 1e-3,
-                 lr: float = FEATURE_LR):
+                 lr: float = FEATURE_LR, residual: bool = False):
         super().__init__(lr=lr)
         if latent_dim < 3:
             raise ValueError(f"param=mlp: latent_dim must be ≥ 3 (the first three carry log c), got {latent_dim}")
+        if not residual and hidden < 6:
+            raise ValueError(f"param=mlp: hidden must be ≥ 6 (the identity start uses six units), got {hidden}")
         self.dim = int(latent_dim)
         self.use_view_dir = bool(use_view_dir)
+        self.residual = bool(residual)
         self.module_lr = float(module_lr)
         n_in = self.dim + (3 if self.use_view_dir else 0)
         self.mlp = nn.Sequential(
             nn.Linear(n_in, hidden), nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU(), nn.Linear(hidden, 3)
         )
-        nn.init.zeros_(self.mlp[-1].weight)
-        nn.init.zeros_(self.mlp[-1].bias)
+        if self.residual:
+            nn.init.zeros_(self.mlp[-1].weight)
+            nn.init.zeros_(self.mlp[-1].bias)
+        else:
+            self._identity_start()
+
+    @torch.no_grad()
+    def _identity_start(self) -> None:
+        """g(x)[:3] = x[:3] at initialisation: units 0–2 carry relu(x), 3–5 relu(−x), the output their difference."""
+        first, mid, last = self.mlp[0], self.mlp[2], self.mlp[4]
+        eye = torch.eye(3)
+        first.weight[:6].zero_()
+        first.weight[:3, :3] = eye
+        first.weight[3:6, :3] = -eye
+        first.bias[:6].zero_()
+        mid.weight[:6].zero_()
+        mid.weight[:6, :6] = torch.eye(6)
+        mid.bias[:6].zero_()
+        last.weight.zero_()
+        last.weight[:, :3] = eye
+        last.weight[:, 3:6] = -eye
+        last.bias.zero_()
 
     def init_features(self, rgb: Tensor) -> Tensor:
         f = torch.zeros(rgb.shape[0], self.dim, dtype=rgb.dtype, device=rgb.device)
@@ -145,7 +173,9 @@ class MLPColor(ColorParam):
             if view_dirs is None:
                 raise ValueError("param=mlp with use_view_dir=True: colors() needs view_dirs=(N, 3)")
             x = torch.cat([x, view_dirs.to(x)], dim=-1)
-        return torch.exp(features[:, :3] + self.mlp(x))
+        if self.residual:
+            return torch.exp(features[:, :3] + self.mlp(x))
+        return torch.exp(self.mlp(x))
 
 
 #: Registry of colour parameterisations by config name (``param=<name>``).

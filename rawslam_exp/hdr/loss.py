@@ -2,13 +2,16 @@
 "HDR-Aware Spatial Gradient Weighting", "Tracking and Mapping Photometric Objectives").
 
 Images are channel-first ``(3, H, W)`` (or batched ``(B, 3, H, W)``) float tensors; masks are bool
-``(H, W)`` / ``(1, H, W)`` (or ``(B, 1, H, W)``) and are broadcast over channels. Every "mean" is a mean
-over the kept pixels (and channels), not over the whole image.
+``(H, W)`` / ``(1, H, W)`` (or ``(B, 1, H, W)``) and are broadcast over channels. Every masked "mean" is
+:func:`masked_mean`: the masked sum divided by all pixels (MonoGS, ``loss.normalize=all_pixels``, default) or by
+the kept pixels (``loss.normalize=kept_pixels``, the old behaviour).
 
-Order inside the photometric term (``../shared/DESIGN.md``, exact): render → exposure affine
-``exp(a)·I + b`` → clamp to [0, 1] → Reinhard (``loss=reinhard``) or nothing (``loss=l1``) → residual
-against the GT with the same transform, ``|T(I_R) − T(I_GT)|`` → (tracking) opacity, mask and weight →
-mean. The SSIM term sees the same clamped, exposure-corrected render, through :func:`tonemap_for_ssim`.
+Order inside the photometric term (``../shared/DESIGN.md``): render → exposure affine ``exp(a)·I + b`` →
+(only with ``loss.clamp_render=true``, the old behaviour: clamp to [0, 1]; MonoGS takes it unclamped, so an
+over-bright Gaussian keeps its gradient and Reinhard compresses above 1) → Reinhard (``loss=reinhard``) or
+nothing (``loss=l1``) → residual against the GT with the same transform, ``|T(I_R) − T(I_GT)|`` → (tracking)
+opacity, mask and weight → normalisation. The SSIM term sees the same exposure-corrected render through
+:func:`tonemap_for_ssim`, which clips it to [0, 1] as the LDR extraction does.
 
 One function per equation, and the tracking / mapping objectives call exactly these (the tests check the same
 functions): :func:`exposure_corrected_render` (``exp(a)·I + b``, clamp), :func:`l1_loss` /
@@ -22,10 +25,10 @@ MonoGS references (github.com/muskie82/MonoGS, ``utils/slam_utils.py``, ``utils/
 the Replica config, which also switches to a per-32×32-block median, not reproduced here), RGB-D
 ``alpha`` 0.9 for tracking and mapping (0.95 when the key is absent), colour residual multiplied by the
 rendered opacity in tracking, depth residual masked by ``opacity > 0.95`` in tracking, isotropy weight 10
-(``utils/slam_backend.py``). Deliberate differences, all documented at the function: means are over the
-kept pixels (MonoGS divides masked sums by all pixels, i.e. its terms are ours × masked fraction, which
-the stats report), the depth validity test is ``gt > 0`` (MonoGS: ``> 0.01``), and mapping applies no
-RGB boundary mask unless the caller passes it as ``valid``.
+(``utils/slam_backend.py``). Deliberate differences, all documented at the function: the depth validity test
+is ``gt > 0`` (MonoGS: ``> 0.01``), and mapping applies no RGB boundary mask unless the caller passes it as
+``valid``. MonoGS's two mask thresholds are 8-bit-gamma values; ``bitdepth.radiance_matched_masks`` converts
+them for the linear stream (``rawslam_exp.hdr.bitdepth``).
 """
 from __future__ import annotations
 
@@ -53,14 +56,26 @@ def _as_mask(mask: Tensor | None, like: Tensor) -> Tensor | None:
     return mask
 
 
-def _masked_mean(x: Tensor, mask: Tensor | None) -> Tensor:
-    """Mean of ``x`` (…, C, H, W) over the pixels where ``mask`` (…, 1, H, W) holds (all when None).
+#: ``loss.normalize`` choices: what a masked sum is divided by.
+NORMALIZATIONS = ("all_pixels", "kept_pixels")
 
-    An empty mask gives 0 (not NaN), so a frame with no kept pixel cannot poison the optimiser.
+
+def masked_mean(x: Tensor, mask: Tensor | None, normalize: str = "all_pixels") -> Tensor:
+    """``Σ_p m(p)·x(p)`` over ``x`` (…, C, H, W) and the mask ``m`` (…, 1, H, W; all pixels when None), divided by
+
+    - ``normalize="all_pixels"`` (MonoGS: ``(opacity * |I·m − I_GT·m|).mean()``): the number of entries of ``x``,
+      so a term shrinks with the kept fraction (``masked_fraction`` in the stats) and the weighting's mean;
+    - ``"kept_pixels"``: the kept entries only, a mean over the kept pixels (departure from MonoGS, the
+      ``loss.normalize=kept_pixels`` knob). An empty mask gives 0 (not NaN), so a frame with no kept pixel
+      cannot poison the optimiser.
     """
     if mask is None:
         return x.mean()
     m = mask.to(x.dtype)
+    if normalize == "all_pixels":
+        return (x * m).sum() / x.numel()
+    if normalize != "kept_pixels":
+        raise ValueError(f"loss.normalize: expected one of {NORMALIZATIONS}, got {normalize!r}")
     count = m.sum() * (x.numel() / m.numel())  # broadcasting replicates each mask entry equally
     return (x * m).sum() / count.clamp_min(1.0)
 
@@ -87,39 +102,42 @@ def _identity(x: Tensor) -> Tensor:
     return x
 
 
-def exposure_corrected_render(render: Tensor, a, b) -> Tensor:
-    """The render the photometric terms compare: ``clamp(exp(a)·I_R + b, 0, 1)`` (exposure affine, then clamp)."""
-    return torch.clamp(exposure_affine(render, a, b), 0.0, 1.0)
+def exposure_corrected_render(render: Tensor, a, b, clamp: bool = False) -> Tensor:
+    """The render the photometric terms compare: ``exp(a)·I_R + b`` (MonoGS ``get_loss_tracking_rgb``, unclamped:
+    an over-bright Gaussian keeps its gradient and Reinhard compresses above 1); ``clamp=True``
+    (``loss.clamp_render``, the old behaviour) clamps it to [0, 1]."""
+    x = exposure_affine(render, a, b)
+    return torch.clamp(x, 0.0, 1.0) if clamp else x
 
 
 def _weighted_l1(render: Tensor, gt: Tensor, T: Callable[[Tensor], Tensor], valid: Tensor | None,
-                 opacity: Tensor | None, weight: Tensor | None) -> Tensor:
+                 opacity: Tensor | None, weight: Tensor | None, normalize: str) -> Tensor:
     r = torch.abs(T(render) - T(gt))
     if opacity is not None:
         r = r * (opacity if opacity.ndim != 2 else opacity[None])
     if weight is not None:
         r = r * weight
-    return _masked_mean(r, _as_mask(valid, r))
+    return masked_mean(r, _as_mask(valid, r), normalize)
 
 
 def l1_loss(render: Tensor, gt: Tensor, valid: Tensor | None = None, *, opacity: Tensor | None = None,
-            weight: Tensor | None = None) -> Tensor:
-    """``loss=l1`` (MonoGS's colour term): mean over valid pixels of ``o(p)·w(p)·|I_R − I_GT|``.
+            weight: Tensor | None = None, normalize: str = "all_pixels") -> Tensor:
+    """``loss=l1`` (MonoGS's colour term): :func:`masked_mean` over valid pixels of ``o(p)·w(p)·|I_R − I_GT|``.
 
     ``opacity`` o (tracking: the rendered opacity, MonoGS ``get_loss_tracking_rgb``) and ``weight`` w (the
     ``weighting`` switch's, :func:`scharr_weight`) are 1 when None; (H, W), (1, H, W) or batched.
     """
-    return _weighted_l1(render, gt, _identity, valid, opacity, weight)
+    return _weighted_l1(render, gt, _identity, valid, opacity, weight, normalize)
 
 
 def reinhard_l1_loss(render: Tensor, gt: Tensor, valid: Tensor | None = None, *, opacity: Tensor | None = None,
-                     weight: Tensor | None = None) -> Tensor:
-    """``loss=reinhard`` (paper, Method, L_1-Reinhard): mean over valid pixels of ``o(p)·w(p)·|T(I_R) − T(I_GT)|``,
+                     weight: Tensor | None = None, normalize: str = "all_pixels") -> Tensor:
+    """``loss=reinhard`` (paper, Method, L_1-Reinhard): :func:`masked_mean` over valid pixels of ``o(p)·w(p)·|T(I_R) − T(I_GT)|``,
     T = :func:`~rawslam_exp.hdr.tonemap.reinhard` (``opacity``, ``weight`` as in :func:`l1_loss`).
 
     ∂/∂I_R = sign(T(I_R) − T(I_GT)) / (1 + I_R)² / N — the paper's gradient-shrinkage factor.
     """
-    return _weighted_l1(render, gt, reinhard, valid, opacity, weight)
+    return _weighted_l1(render, gt, reinhard, valid, opacity, weight, normalize)
 
 
 #: ``loss=<name>`` → the per-pixel photometric loss the tracking and mapping objectives call.
@@ -246,8 +264,8 @@ def ssim_map(x: Tensor, y: Tensor, window: int = SSIM_WINDOW, sigma: float = SSI
     return num / (den + 1e-12)
 
 
-def ssim_dissimilarity(x: Tensor, y: Tensor, valid: Tensor | None = None) -> Tensor:
-    """``L_SSIM = ½(1 − SSIM(x, y))``, 11×11 Gaussian window, mean over valid pixels.
+def ssim_dissimilarity(x: Tensor, y: Tensor, valid: Tensor | None = None, normalize: str = "all_pixels") -> Tensor:
+    """``L_SSIM = ½(1 − SSIM(x, y))``, 11×11 Gaussian window, :func:`masked_mean` over valid pixels.
 
     The same map as kornia's ``ssim_loss`` (``clamp((1 − SSIM)/2, 0, 1)``): the ½ is applied once.
     """
@@ -256,16 +274,18 @@ def ssim_dissimilarity(x: Tensor, y: Tensor, valid: Tensor | None = None) -> Ten
     smap = torch.clamp((1.0 - ssim_map(xb, yb)) / 2.0, 0.0, 1.0)
     if squeeze:
         smap = smap[0]
-    return _masked_mean(smap, _as_mask(valid, smap))
+    return masked_mean(smap, _as_mask(valid, smap), normalize)
 
 
-def ssim_loss(render: Tensor, gt: Tensor, bitdepth: int, valid: Tensor | None = None) -> Tensor:
+def ssim_loss(render: Tensor, gt: Tensor, bitdepth: int, valid: Tensor | None = None,
+              normalize: str = "all_pixels") -> Tensor:
     """Paper, Method: ``L_SSIM = ½(1 − SSIM(tonemap(I_R), tonemap(I_GT)))`` on the LDR-curve images.
 
-    ``render`` is the exposure-corrected render (:func:`exposure_corrected_render`);
-    :func:`tonemap_for_ssim` is ``(clamp(x, 0, 1) + ε)^(1/2.2)`` for 16-bit and identity for 8-bit.
+    ``render`` is the exposure-corrected render (:func:`exposure_corrected_render`, unclamped by default);
+    :func:`tonemap_for_ssim` clips it as the LDR extraction does: ``(clamp(x, 0, 1) + ε)^(1/2.2)`` for 16-bit,
+    ``clamp(x, 0, 1)`` for 8-bit.
     """
-    return ssim_dissimilarity(tonemap_for_ssim(render, bitdepth), tonemap_for_ssim(gt, bitdepth), valid)
+    return ssim_dissimilarity(tonemap_for_ssim(render, bitdepth), tonemap_for_ssim(gt, bitdepth), valid, normalize)
 
 
 def ssim_combination(l_photo: Tensor, l_ssim: Tensor, lam: float) -> Tensor:
@@ -287,6 +307,10 @@ class PhotometricConfig:
     ``alpha·photo + (1 − alpha)·depth`` (MonoGS TUM/RGB-D config ``alpha: 0.9``, used by both
     ``get_loss_tracking_rgbd`` and ``get_loss_mapping_rgbd``). ``depth_opacity_threshold``: MonoGS tracking
     only scores depth where the rendered opacity > 0.95. ``isotropy_weight``: MonoGS backend, 10.
+    ``clamp_render`` (``loss.clamp_render``, default off as MonoGS): clamp the exposure-corrected render to
+    [0, 1] before the residual. ``normalize`` (``loss.normalize``): :func:`masked_mean`'s divisor,
+    ``all_pixels`` (MonoGS) or ``kept_pixels``. The two thresholds arrive in the stream's units
+    (``rawslam_exp.hdr.bitdepth.mask_thresholds``).
     """
 
     loss: str = "reinhard"
@@ -303,6 +327,8 @@ class PhotometricConfig:
     mapping_alpha: float = 0.9
     depth_opacity_threshold: float = 0.95
     isotropy_weight: float = 10.0
+    clamp_render: bool = False
+    normalize: str = "all_pixels"
 
     def __post_init__(self):
         if self.loss not in PHOTOMETRIC_LOSSES:
@@ -311,7 +337,10 @@ class PhotometricConfig:
             raise ValueError(f"weighting: expected one of {sorted(TRACKING_WEIGHTINGS)}, got {self.weighting!r}")
         if self.bitdepth not in (8, 16):
             raise ValueError(f"bitdepth: expected 8 or 16, got {self.bitdepth!r}")
+        if self.normalize not in NORMALIZATIONS:
+            raise ValueError(f"loss.normalize: expected one of {NORMALIZATIONS}, got {self.normalize!r}")
         self.ssim_term = bool(self.ssim_term)
+        self.clamp_render = bool(self.clamp_render)
 
 
 def _weighting_none(gt: Tensor, cfg: PhotometricConfig) -> tuple[Tensor, Tensor | None]:
@@ -348,7 +377,7 @@ def _with_ssim(l_photo: Tensor, x: Tensor, gt: Tensor, cfg: PhotometricConfig, v
     (1 − λ) only together with the SSIM term)."""
     if not cfg.ssim_term:
         return l_photo, None
-    l_ssim = ssim_loss(x, gt, cfg.bitdepth, valid)
+    l_ssim = ssim_loss(x, gt, cfg.bitdepth, valid, cfg.normalize)
     return ssim_combination(l_photo, l_ssim, cfg.lam), l_ssim
 
 
@@ -365,10 +394,11 @@ def tracking_photometric_loss(
 ) -> tuple[Tensor, dict]:
     """Paper eq. (totalloss): ``L_T^pho = λ·L_SSIM + (1 − λ)·Σ_p w(p)·L_1-Reinhard(p)``.
 
-    Order: exposure affine → clamp [0, 1] → T (``loss``) → ``|T(x) − T(I_GT)|`` → × rendered opacity
-    (MonoGS ``get_loss_tracking_rgb``: ``opacity * |image·mask − gt·mask|``; opacity is not detached there
-    either) → mask (``valid`` ∧ weighting mask) and weight → mean over the kept pixels. The weighted mean
-    is Σ m·w·r / Σ m, so it scales with mean(w) against the depth term: ``stats`` logs it.
+    Order: exposure affine → (clamp [0, 1] with ``cfg.clamp_render``) → T (``loss``) → ``|T(x) − T(I_GT)|`` →
+    × rendered opacity (MonoGS ``get_loss_tracking_rgb``: ``opacity * |image·mask − gt·mask|``; opacity is not
+    detached there either) → mask (``valid`` ∧ weighting mask) and weight → :func:`masked_mean`. The weighted
+    sum Σ m·w·r is divided by all pixels (MonoGS) or by Σ m (``kept_pixels``), so the term scales with mean(w)
+    — and, with all pixels, the kept fraction — against the depth term: ``stats`` logs both.
 
     ``pixel_weights``: precomputed :func:`tracking_pixel_weights` (else computed here from ``gt``); pass
     ``valid`` to that function then — here it only restricts the SSIM term when weights are given.
@@ -376,9 +406,9 @@ def tracking_photometric_loss(
     (mean w over kept pixels; 1 for ``weighting=none``), ``l_photo`` and ``l_ssim`` (½(1 − SSIM), NaN-free,
     None when the SSIM term is off), as floats.
     """
-    x = exposure_corrected_render(render, a, b)
+    x = exposure_corrected_render(render, a, b, cfg.clamp_render)
     mask, w = pixel_weights if pixel_weights is not None else tracking_pixel_weights(gt, cfg, valid)
-    l_photo = PHOTOMETRIC_LOSSES[cfg.loss](x, gt, mask, opacity=opacity, weight=w)
+    l_photo = PHOTOMETRIC_LOSSES[cfg.loss](x, gt, mask, opacity=opacity, weight=w, normalize=cfg.normalize)
     loss, l_ssim = _with_ssim(l_photo, x, gt, cfg, valid)
     with torch.no_grad():
         n_kept = mask.sum()
@@ -400,9 +430,9 @@ def mapping_photometric_loss(
     ``valid=rgb_boundary_mask(gt)`` to reproduce it). Same order as tracking; exposure a, b as the
     keyframe's (MonoGS skips the affine in its initial map optimisation: pass a = b = 0).
     """
-    x = exposure_corrected_render(render, a, b)
+    x = exposure_corrected_render(render, a, b, cfg.clamp_render)
     v = _as_mask(valid, x)
-    l_photo = PHOTOMETRIC_LOSSES[cfg.loss](x, gt, v)
+    l_photo = PHOTOMETRIC_LOSSES[cfg.loss](x, gt, v, normalize=cfg.normalize)
     loss, l_ssim = _with_ssim(l_photo, x, gt, cfg, valid)
     with torch.no_grad():
         frac = 1.0 if v is None else float(v.sum()) / float(v[..., 0:1, :, :].numel())
@@ -411,19 +441,18 @@ def mapping_photometric_loss(
     return loss, stats
 
 
-def depth_l1(render_depth: Tensor, gt_depth: Tensor, mask: Tensor | None = None) -> Tensor:
-    """Mean over valid GT depth (``gt > 0``, ∧ ``mask`` when given) of ``|D_R − D_GT|``.
-
-    MonoGS multiplies both depths by its mask and averages over all pixels (and tests ``gt > 0.01``);
-    ours averages over the kept pixels only. Shapes (H, W) or (1, H, W), any mix.
+def depth_l1(render_depth: Tensor, gt_depth: Tensor, mask: Tensor | None = None,
+             normalize: str = "all_pixels") -> Tensor:
+    """``Σ m·|D_R − D_GT|`` over valid GT depth ``m`` (``gt > 0``, ∧ ``mask`` when given), divided by all pixels
+    (``normalize="all_pixels"``: MonoGS multiplies both depths by its mask and averages over all pixels) or by
+    the kept ones (``"kept_pixels"``). MonoGS tests ``gt > 0.01``, ours ``gt > 0``. Shapes (H, W) or (1, H, W).
     """
     rd = render_depth.reshape(gt_depth.shape) if render_depth.numel() == gt_depth.numel() else render_depth
     valid = gt_depth > 0
     if mask is not None:
         valid = valid & mask.to(torch.bool).reshape(valid.shape)
     diff = torch.abs(rd - gt_depth)
-    m = valid.to(diff.dtype)
-    return (diff * m).sum() / m.sum().clamp_min(1.0)
+    return masked_mean(diff[None] if diff.ndim == 2 else diff, valid[None] if valid.ndim == 2 else valid, normalize)
 
 
 def tracking_loss(
@@ -447,7 +476,7 @@ def tracking_loss(
     photo, stats = tracking_photometric_loss(render, gt, cfg=cfg, a=a, b=b, opacity=opacity, valid=valid,
                                              pixel_weights=pixel_weights)
     op_mask = opacity.detach().reshape(gt_depth.shape) > cfg.depth_opacity_threshold
-    l_depth = depth_l1(render_depth, gt_depth, op_mask)
+    l_depth = depth_l1(render_depth, gt_depth, op_mask, cfg.normalize)
     loss = cfg.tracking_alpha * photo + (1.0 - cfg.tracking_alpha) * l_depth
     stats["l_depth"] = float(l_depth.detach())
     stats["loss"] = float(loss.detach())
@@ -473,7 +502,7 @@ def mapping_loss(
     ``isotropy`` for one view only, or add ``cfg.isotropy_weight * map.isotropy_loss()`` yourself.
     """
     photo, stats = mapping_photometric_loss(render, gt, cfg=cfg, a=a, b=b, valid=valid)
-    l_depth = depth_l1(render_depth, gt_depth)
+    l_depth = depth_l1(render_depth, gt_depth, normalize=cfg.normalize)
     loss = cfg.mapping_alpha * photo + (1.0 - cfg.mapping_alpha) * l_depth
     if isotropy is not None:
         loss = loss + cfg.isotropy_weight * isotropy

@@ -37,10 +37,11 @@ def tonemap_for_ssim(x: Tensor, bitdepth: int, eps: float = TONEMAP_EPS) -> Tens
     """Paper, Method (Tracking and Mapping Photometric Objectives): the LDR curve applied before SSIM.
 
     16-bit (linear radiance): ``(clamp(x, 0, 1) + ε)^(1/2.2)``, ε = 1e-6 so the gradient at 0 is finite;
-    8-bit (already gamma-encoded): identity.
+    8-bit (already gamma-encoded): ``clamp(x, 0, 1)``. Both clip as the LDR extraction does, so SSIM sees an
+    LDR image even though the photometric residual takes the render unclamped (``loss.clamp_render=false``).
     """
     if bitdepth == 16:
         return (torch.clamp(x, 0.0, 1.0) + eps) ** (1.0 / SSIM_GAMMA)
     if bitdepth == 8:
-        return x
+        return torch.clamp(x, 0.0, 1.0)
     raise ValueError(f"bitdepth: expected 8 or 16, got {bitdepth!r}")
