@@ -147,7 +147,8 @@ class MLPColor(ColorParam):
 
     @torch.no_grad()
     def _identity_start(self) -> None:
-        """g(x)[:3] = x[:3] at initialisation: units 0–2 carry relu(x), 3–5 relu(−x), the output their difference."""
+        """g(x)[:3] = x[:3] at initialisation: units 0–2 carry relu(x), 3–5 relu(−x), the output their
+        difference."""
         first, mid, last = self.mlp[0], self.mlp[2], self.mlp[4]
         eye = torch.eye(3)
         first.weight[:6].zero_()

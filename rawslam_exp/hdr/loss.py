@@ -132,8 +132,9 @@ def l1_loss(render: Tensor, gt: Tensor, valid: Tensor | None = None, *, opacity:
 
 def reinhard_l1_loss(render: Tensor, gt: Tensor, valid: Tensor | None = None, *, opacity: Tensor | None = None,
                      weight: Tensor | None = None, normalize: str = "all_pixels") -> Tensor:
-    """``loss=reinhard`` (paper, Method, L_1-Reinhard): :func:`masked_mean` over valid pixels of ``o(p)·w(p)·|T(I_R) − T(I_GT)|``,
-    T = :func:`~rawslam_exp.hdr.tonemap.reinhard` (``opacity``, ``weight`` as in :func:`l1_loss`).
+    """``loss=reinhard`` (paper, Method, L_1-Reinhard): :func:`masked_mean` over valid pixels of
+    ``o(p)·w(p)·|T(I_R) − T(I_GT)|``, T = :func:`~rawslam_exp.hdr.tonemap.reinhard` (``opacity``, ``weight`` as in
+    :func:`l1_loss`).
 
     ∂/∂I_R = sign(T(I_R) − T(I_GT)) / (1 + I_R)² / N — the paper's gradient-shrinkage factor.
     """
