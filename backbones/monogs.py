@@ -15,7 +15,9 @@ Follows muskie82/MonoGS (``utils/slam_frontend.py``, ``utils/slam_backend.py``, 
 Deviations, on purpose: pruning spares Gaussians younger than ``prune_every`` mapping iterations (on a CPU
 budget a new keyframe's Gaussians get far fewer iterations than on MonoGS's concurrent GPU backend, so
 MonoGS's opacity threshold would delete them untrained); no clone/split densification and no opacity reset
-(MonoGS's RGB-D backend seeds every keyframe from depth, which is what keeps the map complete).
+(MonoGS's RGB-D backend seeds every keyframe from depth, which is what keeps the map complete); MonoGS's
+colour refinement before its rendering evaluation (26000 iterations) is off unless
+``eval.color_refinement_iters`` > 0 (``GaussianBackboneBase.refine_colors``), since it would dominate a CPU run.
 """
 from __future__ import annotations
 
@@ -184,6 +186,9 @@ class MonoGSBackbone(GaussianBackboneBase):
         return float((vis & other).sum()) / max(1, int(union))
 
     def _is_keyframe(self, idx: int, w2c: torch.Tensor, vis: torch.Tensor) -> bool:
+        """MonoGS ``is_keyframe`` (covisibility and translation; while the window fills, ``kf_interval`` and
+        overlap). ``engine.max_keyframe_gap`` (None by default; ``debug=smoke``: 4) also makes a keyframe once that
+        many frames have passed since the last one — a departure, so a few-frame run scores keyframe ATE."""
         kcfg = self.bb.keyframes
         last = self.views[self.window[0]]
         dist = float(torch.linalg.norm((w2c @ torch.linalg.inv(last.w2c))[:3, 3]))
