@@ -145,3 +145,22 @@ def test_color_refinement_iters_refines_before_the_renders(tum_scene):
         assert torch.equal(after, bb.map.features.detach())
     assert torch.equal(feats[0], feats[1])  # the runs agree up to the refinement
     assert not np.allclose(renders[0], renders[1])
+
+
+def test_no_backbone_imports_another():
+    """Backbones share only the interface (``backbones``), ``backbones.base`` and ``backbones.schemas``."""
+    import ast
+    from pathlib import Path
+
+    shared = {"backbones", "backbones.base", "backbones.schemas"}
+    root = Path(__file__).resolve().parents[1] / "backbones"
+    for path in root.glob("*.py"):
+        if path.stem in ("__init__", "base", "schemas"):
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
+                [node.module] if isinstance(node, ast.ImportFrom) and node.module else []
+            for name in names:
+                if name.split(".")[0] == "backbones":
+                    assert name in shared, f"{path.name} imports {name}"
+    assert not (root / "_common.py").exists()
