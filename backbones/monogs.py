@@ -15,7 +15,9 @@ Follows muskie82/MonoGS (``utils/slam_frontend.py``, ``utils/slam_backend.py``, 
 Deviations, on purpose: pruning spares Gaussians younger than ``prune_every`` mapping iterations (on a CPU
 budget a new keyframe's Gaussians get far fewer iterations than on MonoGS's concurrent GPU backend, so
 MonoGS's opacity threshold would delete them untrained); no clone/split densification and no opacity reset
-(MonoGS's RGB-D backend seeds every keyframe from depth, which is what keeps the map complete).
+(MonoGS's RGB-D backend seeds every keyframe from depth, which is what keeps the map complete); MonoGS's
+colour refinement before its rendering evaluation (26000 iterations) is off unless
+``eval.color_refinement_iters`` > 0 (``GaussianBackboneBase.refine_colors``), since it would dominate a CPU run.
 """
 from __future__ import annotations
 
@@ -69,6 +71,10 @@ class MonoGSBackbone(GaussianBackboneBase):
 
     # ------------------------------------------------------------------------------------------------- map
     def _add_gaussians(self, view: View, downsample: int) -> int:
+        """Seed from valid depth where the GT passes the RGB boundary mask: MonoGS ``add_new_keyframe`` zeroes the
+        depth of pixels whose channel sum is ≤ ``rgb_boundary_threshold`` before seeding (``initial_depth[~valid_rgb]
+        = 0``), so the threshold — in the stream's units with ``bitdepth.radiance_matched_masks`` — drops dark
+        pixels from seeding as from tracking."""
         valid = view.rgb_mask.reshape(self.H, self.W) & (view.depth > 0)
         n = self.map.add_from_depth(view.image, view.depth, self.K, w2c_to_c2w(view.w2c.detach()),
                                     downsample=downsample, mask=valid,
@@ -180,6 +186,9 @@ class MonoGSBackbone(GaussianBackboneBase):
         return float((vis & other).sum()) / max(1, int(union))
 
     def _is_keyframe(self, idx: int, w2c: torch.Tensor, vis: torch.Tensor) -> bool:
+        """MonoGS ``is_keyframe`` (covisibility and translation; while the window fills, ``kf_interval`` and
+        overlap). ``engine.max_keyframe_gap`` (None by default; ``debug=smoke``: 4) also makes a keyframe once that
+        many frames have passed since the last one — a departure, so a few-frame run scores keyframe ATE."""
         kcfg = self.bb.keyframes
         last = self.views[self.window[0]]
         dist = float(torch.linalg.norm((w2c @ torch.linalg.inv(last.w2c))[:3, 3]))
@@ -191,6 +200,9 @@ class MonoGSBackbone(GaussianBackboneBase):
             create = check_time and ratio < float(kcfg.overlap)
         if self.schedule == "per_keyframe":  # MonoGS single_thread
             create = check_time and create
+        gap = self.cfg.engine.max_keyframe_gap  # debug=smoke: enough keyframes for every metric
+        if gap is not None and idx - last.index >= int(gap):
+            create = True
         return create
 
     def _add_to_window(self, idx: int, vis: torch.Tensor) -> None:

@@ -18,7 +18,7 @@ from omegaconf import DictConfig, OmegaConf
 from rich.table import Table
 from rich.tree import Tree
 
-from rawslam_exp.config import CONF_DIR, choice_str
+from rawslam_exp.config import CONF_DIR, choice_str, knob_params
 from rawslam_exp.hdr.bitdepth import alpha_threshold_for_bits
 from rawslam_exp.console import console
 
@@ -126,6 +126,7 @@ def contract_params(cfg: DictConfig, *, config_hash: str, scene) -> dict[str, st
         "n_frames_stream": choice_str(len(scene.frames)),
         "scene.synth": synth_knobs(cfg),
     }
+    params.update(knob_params(cfg))
     bb = OmegaConf.to_container(cfg.backbone, resolve=True, enum_to_str=True)
     bb.pop("name", None)
     _flatten("backbone", bb, params)
