@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from backbones import make_backbone
-from rawslam_exp.config import compose
+from rawslam_exp.compose import compose
 from rawslam_exp.hdr.bitdepth import mask_thresholds, radiance_matched_threshold
 from rawslam_exp.hdr.loss import monogs_edge_mask, rgb_boundary_mask
 from rawslam_exp.runner import open_configured_scene, scene_info
