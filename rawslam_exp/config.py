@@ -37,6 +37,11 @@ class Dataset(str, Enum):
     synthetic = "synthetic"
 
 
+class LdrExtraction(str, Enum):
+    paper_isp = "paper_isp"
+    same_scaling = "same_scaling"
+
+
 class Rasterizer(str, Enum):
     fast = "fast"
     reference = "reference"
@@ -115,7 +120,13 @@ class SceneConfig:
     synth: Dict[str, Any] = field(default_factory=dict)
     stride: int = 1
     max_frames: Optional[int] = None
-    fail_ate_m: Optional[float] = None  # None: 10 % of the GT path length (rawslam scenes set 2.5)
+    fail_ate_m: Optional[float] = None  # None: 10 % of the GT path length on synthetic scenes, 2.5 m otherwise
+    # RAW → LDR extraction of RawSLAM-format scenes (data/raw.py): paper_isp (rawpy's auto-brightness on the
+    # LDR stream, as a camera ISP) | same_scaling (the HDR stream's scaling). Issue 15, item 4.
+    ldr_extraction: LdrExtraction = LdrExtraction.paper_isp
+    # Round each resized frame to its bit-depth grid (1/255, 1/65535) as a camera at the engine's size would;
+    # false keeps the float area average (data/scene.py). Issue 15, item 5.
+    requantize: bool = True
 
 
 @dataclass

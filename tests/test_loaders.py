@@ -483,3 +483,39 @@ def test_two_processes_fill_one_cache(tmp_path):
     assert len(list(cache.glob("*/*.image.npy"))) == 8 and not list(cache.glob("*/*.tmp"))
     s = open_scene(rs_cfg(tmp_path / "data"), bitdepth=16, width=16, cache_dir=cache)
     np.testing.assert_array_equal(np.stack([f.image.numpy() for f in s.frames]), a)
+
+
+# --- issue 15, item 5: bit depth at the engine's resolution ---------------------------------------------
+@pytest.mark.parametrize("bitdepth, levels", [(8, 255.0), (16, 65535.0)])
+def test_frames_on_the_engine_grid_keep_the_streams_bit_depth(tmp_path, bitdepth, levels):
+    """Area averaging to the engine grid, then rounding: an 8-bit frame takes only 256 values per channel."""
+    make_rawslam_scene(tmp_path)
+    img = open_scene(rs_cfg(tmp_path), bitdepth=bitdepth, width=16, use_cache=False).frames[0].image.numpy()
+    codes = img.astype(np.float64) * levels
+    np.testing.assert_allclose(codes, np.rint(codes), atol=1e-3 * (levels / 255.0))
+    if bitdepth == 8:
+        assert all(len(np.unique(img[c])) <= 256 for c in range(3))
+    # the knob off: the float area average, between the grid's levels
+    raw = open_scene(rs_cfg(tmp_path, requantize=False), bitdepth=bitdepth, width=16, use_cache=False)
+    avg = raw.frames[0].image.numpy().astype(np.float64) * levels
+    assert np.abs(avg - np.rint(avg)).max() > 0.01
+    np.testing.assert_allclose(img * levels, avg, atol=0.5 + 1e-3 * (levels / 255.0))
+
+
+def test_requantize_enters_the_cache_key(tmp_path):
+    make_rawslam_scene(tmp_path / "data")
+    cache = tmp_path / "cache"
+    a = open_scene(rs_cfg(tmp_path / "data"), bitdepth=8, width=16, cache_dir=cache)
+    b = open_scene(rs_cfg(tmp_path / "data", requantize=False), bitdepth=8, width=16, cache_dir=cache)
+    assert a.cache.dir != b.cache.dir
+    assert not np.array_equal(a.frames[0].image.numpy(), b.frames[0].image.numpy())
+
+
+# --- issue 15, item 10: a missing mandatory key is an error naming the file and the key -------------------
+def test_missing_mandatory_scene_key_names_the_file_and_key():
+    cfg = OmegaConf.create({"dataset": "tum", "name": "fr1_rpy_test", "root": "???", "folder": TUM_FOLDER,
+                            "camera": "fr1"})
+    with pytest.raises(ValueError) as exc:
+        open_scene(cfg, bitdepth=8, width=160, use_cache=False)
+    msg = str(exc.value)
+    assert "conf/scene/tum/fr1_rpy_test.yaml" in msg and "scene.root" in msg and "'???'" in msg

@@ -68,7 +68,7 @@ def ramp(tmp_path_factory):
     codes = BLACK + np.round(radiance * (WHITE - BLACK)).astype(np.uint16)
     path = tmp_path_factory.mktemp("ramp") / "ramp.dng"
     write_dng(path, mosaic_rggb(codes), black_level=BLACK, white_level=WHITE, exposure_time=1 / 120, iso=400)
-    hdr, ldr = decode_raw(path)
+    hdr, ldr = decode_raw(path, ldr_extraction="same_scaling")  # the curve-only LDR the tests below check
     return dict(path=path, radiance=radiance, band=band, hdr=hdr, ldr=ldr)
 
 
@@ -128,7 +128,7 @@ def test_papers_gamma_1_0_is_the_same_linear_decode(ramp):
 
 
 def test_auto_bright_only_brightens_the_ldr(ramp):
-    hdr, ldr_bright = decode_raw(ramp["path"], ldr_auto_bright=True)
+    hdr, ldr_bright = decode_raw(ramp["path"])  # default: paper_isp, auto-brightness on the LDR stream
     assert np.array_equal(hdr, ramp["hdr"])
     mid = (ramp["ldr"] > 40) & (ramp["ldr"] < 200)
     assert (ldr_bright[mid].astype(int) >= ramp["ldr"][mid]).all()
@@ -211,7 +211,7 @@ def test_extract_writes_verified_streams_and_is_idempotent(tmp_path):
     hdr = cv2.imread(str(scene / "hdr" / "000001.png"), cv2.IMREAD_UNCHANGED)
     ldr = cv2.imread(str(scene / "ldr" / "000001.png"), cv2.IMREAD_UNCHANGED)
     assert hdr.dtype == np.uint16 and ldr.dtype == np.uint8 and hdr.shape == ldr.shape == (48, 64, 3)
-    want_hdr, want_ldr = decode_raw(scene / "raw" / "000001.dng")
+    want_hdr, want_ldr = decode_raw(scene / "raw" / "000001.dng")  # extract_scene's default: paper_isp
     assert np.array_equal(hdr[..., ::-1], want_hdr) and np.array_equal(ldr[..., ::-1], want_ldr)  # BGR on disk
     outputs = sorted(scene.glob("[hl]dr/*.png"))
     for p in outputs:
@@ -339,7 +339,7 @@ def test_cli_synth_calls_generate_scene(tmp_path, monkeypatch, capsys):
 # real files
 
 def test_real_kdc_decodes_to_both_streams():
-    hdr, ldr = decode_raw(_real("RAW_KODAK_DC50_rawpy.KDC"))
+    hdr, ldr = decode_raw(_real("RAW_KODAK_DC50_rawpy.KDC"), ldr_extraction="same_scaling")
     assert hdr.shape == ldr.shape == (512, 768, 3)
     assert hdr.dtype == np.uint16 and ldr.dtype == np.uint8
     assert 0 < hdr.mean() < 65535 and hdr.std() > 0
@@ -358,3 +358,74 @@ def test_real_gpr_is_rejected_naming_the_file():
         decode_raw(path)
     msg = str(exc.value)
     assert msg.startswith(f"{path}: ") and "\n" not in msg and "unsupported" in msg.lower()
+
+
+# ----------------------------------------------------------------------------------------------------------
+# issue 15, item 4: the paper's LDR extraction, recorded in the scene folder
+
+def _direct_postprocess(path: Path, **kw) -> np.ndarray:
+    """rawpy.postprocess with the settings both streams share, plus ``kw``."""
+    import rawpy
+
+    with rawpy.imread(str(path)) as r:
+        return r.postprocess(use_camera_wb=True, output_color=rawpy.ColorSpace.sRGB, adjust_maximum_thr=0.0, **kw)
+
+
+def test_paper_ldr_is_rawpys_isp_output_and_hdr_is_unchanged():
+    """The LDR stream of the real linear Canon DNG is rawpy's 8-bit gamma (2.2, 0) output with auto-brightness
+    left on (within one code on ≥ 99 % of pixels); the HDR stream is the no-auto-bright linear decode."""
+    path = _real("canon_eos_6d_photoprism.dng")
+    hdr, ldr = decode_raw(path)
+    want_ldr = _direct_postprocess(path, gamma=(2.2, 0), output_bps=8)  # no_auto_bright left at False
+    within_one = np.abs(ldr.astype(int) - want_ldr.astype(int)) <= 1
+    assert within_one.mean() >= 0.99
+    want_hdr = _direct_postprocess(path, gamma=(1, 1), output_bps=16, no_auto_bright=True)
+    assert np.array_equal(hdr, want_hdr)
+    hdr_same, ldr_same = decode_raw(path, ldr_extraction="same_scaling")
+    assert np.array_equal(hdr_same, hdr)  # the HDR stream does not depend on the LDR extraction
+    assert ldr.mean() > ldr_same.mean()  # auto-brightness brightened (and clipped) the ISP stream
+    assert (ldr == 255).mean() > (ldr_same == 255).mean()
+
+
+def test_unknown_ldr_extraction_is_refused(ramp):
+    with pytest.raises(ValueError, match="paper_isp, same_scaling"):
+        decode_raw(ramp["path"], ldr_extraction="camera")
+
+
+def test_extraction_is_recorded_and_enters_the_digest(tmp_path):
+    import json
+
+    from rawslam_exp.data.rawslam import RawSlamScene
+
+    scene = make_scene(tmp_path / "s", n=2)
+    (scene / "depth").mkdir()
+    for i in range(2):
+        cv2.imwrite(str(scene / "depth" / f"{i:06d}.png"), np.full((48, 64), 1000, np.uint16))
+    assert extract_scene(scene, workers=1, progress=False, ldr_extraction="same_scaling").ok
+    rec = json.loads((scene / "extraction.json").read_text())
+    assert rec["ldr_extraction"] == "same_scaling" and rec["ldr"]["no_auto_bright"] is True
+    assert rec["hdr"]["no_auto_bright"] is True and rec["ldr"]["gamma"] == [2.2, 0.0]
+    digest_same = RawSlamScene(scene).digest
+    same_ldr = cv2.imread(str(scene / "ldr" / "000000.png"), cv2.IMREAD_UNCHANGED)
+    # the run asks for the paper's extraction: an 8-bit read of this folder is refused, naming the record
+    with pytest.raises(ValueError, match="extraction.json.*same_scaling"):
+        RawSlamScene(scene, ldr_extraction="paper_isp").validate(8, [0])
+    # another extraction re-decodes every frame (nothing skipped) and changes the digest
+    rep = extract_scene(scene, workers=1, progress=False)
+    assert rep.ok and rep.skipped == [] and len(rep.decoded) == 2
+    assert json.loads((scene / "extraction.json").read_text())["ldr_extraction"] == "paper_isp"
+    assert RawSlamScene(scene).digest != digest_same
+    assert not np.array_equal(cv2.imread(str(scene / "ldr" / "000000.png"), cv2.IMREAD_UNCHANGED), same_ldr)
+    RawSlamScene(scene, ldr_extraction="paper_isp").validate(8, [0])
+    # the same extraction again: every frame skipped
+    assert len(extract_scene(scene, workers=1, progress=False).skipped) == 2
+
+
+def test_extract_cli_takes_the_ldr_extraction(tmp_path):
+    import json
+
+    from rawslam_exp.data.__main__ import main
+
+    scene = make_scene(tmp_path / "s", n=1)
+    assert main(["extract", str(scene), "--workers", "1", "--no-progress", "--ldr-extraction", "same_scaling"]) == 0
+    assert json.loads((scene / "extraction.json").read_text())["ldr_extraction"] == "same_scaling"

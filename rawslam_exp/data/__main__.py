@@ -29,7 +29,7 @@ def _cmd_extract(args) -> int:
         return EXIT_USAGE
     try:
         report = extract_scene(args.scene_dir, force=args.force, workers=args.workers,
-                               ldr_auto_bright=args.ldr_auto_bright, progress=not args.no_progress)
+                               ldr_extraction=args.ldr_extraction, progress=not args.no_progress)
     except (FileNotFoundError, ValueError) as exc:
         _err(str(exc))
         return EXIT_USAGE
@@ -92,8 +92,10 @@ def build_parser() -> argparse.ArgumentParser:
     ex.add_argument("scene_dir", type=Path)
     ex.add_argument("--force", action="store_true", help="rewrite frames that are already extracted")
     ex.add_argument("--workers", type=int, default=None, help="worker processes (default: all CPU cores)")
-    ex.add_argument("--ldr-auto-bright", action="store_true",
-                    help="camera-ISP LDR variant: LibRaw auto-brightness on the LDR stream only")
+    ex.add_argument("--ldr-extraction", choices=["paper_isp", "same_scaling"], default="paper_isp",
+                    help="LDR stream: paper_isp (default; rawpy's auto-brightness on, as a camera ISP) or "
+                         "same_scaling (the HDR stream's scaling; only curve and quantisation differ). Recorded "
+                         "in extraction.json; a folder extracted otherwise is decoded again")
     ex.add_argument("--no-progress", action="store_true", help="no progress bar")
     ex.set_defaults(func=_cmd_extract)
 

@@ -1,23 +1,42 @@
 """RAW → HDR / LDR extraction (paper, supplementary "Raw to HDR/LDR pipeline").
 
 One rawpy open per frame, two ``postprocess`` calls that share demosaicing (LibRaw default, AHD), the camera
-white balance, the camera→sRGB matrix and the scaling (no auto-brightness, ``adjust_maximum_thr=0``):
+white balance, the camera→sRGB matrix and ``adjust_maximum_thr=0`` (:func:`_postprocess_params`):
 
-- HDR: gamma (1, 1), 16 bit → linear sRGB-primaries ``uint16``;
-- LDR: gamma (2.2, 0), 8 bit → ``uint8``.
+- HDR: gamma (1, 1), 16 bit, ``no_auto_bright=True`` → linear sRGB-primaries ``uint16``;
+- LDR: gamma (2.2, 0), 8 bit → ``uint8``, with the brightness set by the scene's *LDR extraction*
+  (:data:`LDR_EXTRACTIONS`):
 
-They differ only in curve and quantisation. Measured with LibRaw 0.22.2 (rawpy 0.28.0): gamma (1, 1) is the
-identity curve (``curve[i] = i``), and rawpy's gamma (2.2, 0) is a *pure power curve without a linear toe*
-(slope 0 disables LibRaw's toe segment); LibRaw then keeps the high byte, so exactly, pixel for pixel,
+  - ``paper_isp`` (default): rawpy's default auto-brightness left on (LibRaw scales the frame so that the
+    brightest ``auto_bright_thr`` = 1 % of pixels clip), as a conventional camera ISP exposes its output;
+  - ``same_scaling``: no auto-brightness, the HDR stream's scaling; the two streams then differ only in curve
+    and quantisation (the extraction before issue 15).
+
+Why ``paper_isp`` is the default — our reading of the paper, stated so that the other reading stays one option
+away (``python -m rawslam_exp.data extract --ldr-extraction same_scaling`` / ``scene.ldr_extraction``): the
+supplement names ``no_auto_bright=True`` only in the HDR bullet, and describes the LDR stream as rawpy's 8-bit
+sRGB output with gamma (2.2, 0) "reproducing what a conventional camera ISP would output". An ISP brightens and
+clips its highlights — the premise of the paper's HDR-vs-LDR comparison; same-scaling LDR would keep every
+highlight the HDR stream keeps (up to the 8-bit curve). Every other rawpy setting stays shared.
+
+The extraction used is recorded in the scene folder (``extraction.json``, :func:`extraction_record`); it is one
+of the metadata files of the scene digest, so frame caches of the other extraction are never reused, and
+``extract_scene`` re-decodes a folder whose record is missing or differs.
+
+Curves, measured with LibRaw 0.22.2 (rawpy 0.28.0): gamma (1, 1) is the identity curve (``curve[i] = i``), and
+rawpy's gamma (2.2, 0) is a *pure power curve without a linear toe* (slope 0 disables LibRaw's toe segment);
+LibRaw then keeps the high byte, so with ``same_scaling``, exactly, pixel for pixel,
 ``ldr = floor(256 · (hdr / 65536) ** (1 / 2.2))`` (see :func:`ldr_from_hdr`; at most one code from
 ``round(255 · (hdr / 65535) ** (1 / 2.2))``). It is not the piecewise sRGB curve. The paper's HDR setting
 gamma (1.0, 0.0) decodes bit-identically to (1, 1) (power 1; the toe is then irrelevant).
 
 Scene folder (DESIGN.md, contract): ``raw/<id>.dng`` → ``hdr/<id>.png`` (uint16) and ``ldr/<id>.png``
-(uint8), for every ``frame_id`` in ``groundtruth.txt``; PNGs written with OpenCV (BGR order on disk).
+(uint8), for every ``frame_id`` in ``groundtruth.txt``, plus ``extraction.json``; PNGs written with OpenCV
+(BGR order on disk).
 
 Synthetic DNGs (:func:`write_dng`) are uncompressed pidng CFA files whose ColorMatrix1 is XYZ → linear sRGB,
-so the "camera" is linear sRGB and LibRaw's camera→sRGB matrix is the identity.
+so the "camera" is linear sRGB and LibRaw's camera→sRGB matrix is the identity. Synthetic scenes go through
+the same extraction (``data/synth/generate.py``).
 """
 from __future__ import annotations
 
@@ -50,6 +69,14 @@ MIN_DNG_SIDE = 22
 
 HDR_GAMMA = (1.0, 1.0)
 LDR_GAMMA = (2.2, 0.0)
+
+#: LDR extraction → whether LibRaw's auto-brightness is on for the LDR stream (see the module docstring).
+LDR_EXTRACTIONS = {"paper_isp": True, "same_scaling": False}
+DEFAULT_LDR_EXTRACTION = "paper_isp"
+#: The scene folder's record of its extraction (part of the scene digest).
+EXTRACTION_FILE = "extraction.json"
+#: Bump when the extraction's output changes for the same record, so scenes are re-extracted.
+EXTRACTION_VERSION = 1
 
 #: What LibRaw prints for a few error classes, in words a user can act on.
 _LIBRAW_HINTS = {
@@ -202,6 +229,7 @@ def mosaic_rggb(rgb: np.ndarray) -> np.ndarray:
 # decoding
 
 def _postprocess_params(*, gamma, output_bps: int, no_auto_bright: bool) -> dict:
+    """rawpy settings of one stream; everything but gamma, bit depth and auto-brightness is shared."""
     import rawpy
 
     return dict(gamma=gamma, no_auto_bright=no_auto_bright, output_bps=output_bps, use_camera_wb=True,
@@ -226,15 +254,65 @@ def _libraw_message(exc: BaseException) -> str:
     return f"{hint} (LibRaw: {msg})" if hint else f"LibRaw {type(exc).__name__}: {msg}"
 
 
-def decode_raw(path, *, ldr_auto_bright: bool = False) -> tuple[np.ndarray, np.ndarray]:
+def check_ldr_extraction(name: str) -> str:
+    """``name`` if it is one of :data:`LDR_EXTRACTIONS`, else ``ValueError`` listing them."""
+    name = getattr(name, "value", name)
+    if name not in LDR_EXTRACTIONS:
+        raise ValueError(f"ldr_extraction: expected one of {', '.join(LDR_EXTRACTIONS)}, got {name!r}")
+    return str(name)
+
+
+def extraction_record(ldr_extraction: str = DEFAULT_LDR_EXTRACTION) -> dict:
+    """What ``extraction.json`` holds: the LDR extraction, both streams' rawpy settings, the versions."""
+    import rawpy
+
+    name = check_ldr_extraction(ldr_extraction)
+
+    def plain(params: dict) -> dict:
+        return {k: (v.name if hasattr(v, "name") else list(v) if isinstance(v, tuple) else v)
+                for k, v in params.items()}
+
+    return {"ldr_extraction": name, "extraction_version": EXTRACTION_VERSION,
+            "hdr": plain(_postprocess_params(gamma=HDR_GAMMA, output_bps=16, no_auto_bright=True)),
+            "ldr": plain(_postprocess_params(gamma=LDR_GAMMA, output_bps=8,
+                                             no_auto_bright=not LDR_EXTRACTIONS[name])),
+            "rawpy": rawpy.__version__, "libraw": ".".join(str(v) for v in rawpy.libraw_version)}
+
+
+def read_extraction(scene_dir) -> dict | None:
+    """The scene folder's ``extraction.json``, or None when absent; a malformed one raises naming the file."""
+    import json
+
+    path = Path(scene_dir) / EXTRACTION_FILE
+    if not path.is_file():
+        return None
+    try:
+        rec = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path}: not valid JSON ({exc})") from None
+    if not isinstance(rec, dict) or "ldr_extraction" not in rec:
+        raise ValueError(f"{path}: expected an object with key 'ldr_extraction'")
+    return rec
+
+
+def extraction_matches(scene_dir, ldr_extraction: str) -> bool:
+    """Whether the scene folder was extracted with ``ldr_extraction`` by this extraction version."""
+    rec = read_extraction(scene_dir)
+    return (rec is not None and rec.get("ldr_extraction") == check_ldr_extraction(ldr_extraction)
+            and rec.get("extraction_version") == EXTRACTION_VERSION)
+
+
+def decode_raw(path, *, ldr_extraction: str = DEFAULT_LDR_EXTRACTION) -> tuple[np.ndarray, np.ndarray]:
     """Decode one RAW file → (hdr ``uint16`` (H, W, 3) linear RGB, ldr ``uint8`` (H, W, 3) RGB).
 
-    Both come from one open, sharing demosaicing, camera white balance, the camera→sRGB matrix and the
-    scaling; they differ only in curve and quantisation unless ``ldr_auto_bright`` (camera-ISP variant:
-    LibRaw brightens the LDR so that 1 % of pixels clip). Raises :class:`RawDecodeError` ("<file>: <problem>").
+    Both come from one open, sharing demosaicing, camera white balance and the camera→sRGB matrix; the LDR's
+    brightness follows ``ldr_extraction`` (``paper_isp``: LibRaw's auto-brightness, 1 % of pixels clip;
+    ``same_scaling``: the HDR scaling, so the streams differ only in curve and quantisation).
+    Raises :class:`RawDecodeError` ("<file>: <problem>"), ``ValueError`` for an unknown extraction.
     """
     import rawpy
 
+    ldr_auto_bright = LDR_EXTRACTIONS[check_ldr_extraction(ldr_extraction)]
     path = Path(path)
     try:
         with rawpy.imread(str(path)) as raw:
@@ -311,13 +389,13 @@ def _frame_paths(scene: Path, frame_id: str) -> tuple[Path, Path, Path]:
 
 
 def _extract_frame(frame_id: str, raw_path: str, hdr_path: str, ldr_path: str,
-                   ldr_auto_bright: bool) -> tuple[str, str | None]:
+                   ldr_extraction: str) -> tuple[str, str | None]:
     """Decode and write one frame → (frame id, error message or None). Never raises (runs in workers)."""
     raw_path, hdr_path, ldr_path = Path(raw_path), Path(hdr_path), Path(ldr_path)
     if not raw_path.is_file():
         return frame_id, f"{raw_path}: missing (frame {frame_id} is listed in groundtruth.txt)"
     try:
-        hdr, ldr = decode_raw(raw_path, ldr_auto_bright=ldr_auto_bright)
+        hdr, ldr = decode_raw(raw_path, ldr_extraction=ldr_extraction)
         _atomic_imwrite(hdr_path, hdr)
         _atomic_imwrite(ldr_path, ldr)
     except RawDecodeError as exc:
@@ -390,19 +468,26 @@ def _extract_in_pool(todo: list[tuple], workers: int, results: dict, advance) ->
         advance()
 
 
-def extract_scene(scene_dir, *, force: bool = False, workers: int | None = None, ldr_auto_bright: bool = False,
-                  progress: bool = True) -> ExtractReport:
+def extract_scene(scene_dir, *, force: bool = False, workers: int | None = None,
+                  ldr_extraction: str = DEFAULT_LDR_EXTRACTION, progress: bool = True) -> ExtractReport:
     """Decode every frame listed in ``groundtruth.txt`` into ``hdr/`` and ``ldr/``, then verify the scene.
 
-    Skips frames whose two PNGs exist unless ``force``; parallel over frames (``workers`` processes, default
+    ``ldr_extraction``: ``paper_isp`` | ``same_scaling`` (module docstring); recorded in ``extraction.json``
+    once every frame decoded. Skips frames whose two PNGs exist unless ``force`` or the folder's record is
+    missing or names another extraction (then every frame is decoded again); parallel over frames (``workers`` processes, default
     ``os.cpu_count()``; 1 = in this process); per-frame errors are collected in the report, never raised.
     Raises ``FileNotFoundError`` / ``ValueError`` (naming the path) for a missing scene folder or a missing or
     malformed ``groundtruth.txt``.
     """
     t0 = time.perf_counter()
+    ldr_extraction = check_ldr_extraction(ldr_extraction)
     scene = Path(scene_dir)
     ids = _scene_frame_ids(scene)
     report = ExtractReport(scene_dir=scene, n_frames=len(ids))
+    record_path = scene / EXTRACTION_FILE
+    if not extraction_matches(scene, ldr_extraction):
+        force = True  # frames on disk (if any) may be of another extraction: none is kept
+        _unlink_quietly(record_path)  # an interrupted re-extraction must not look finished
     (scene / "hdr").mkdir(exist_ok=True)
     (scene / "ldr").mkdir(exist_ok=True)
 
@@ -412,7 +497,7 @@ def extract_scene(scene_dir, *, force: bool = False, workers: int | None = None,
         if not force and hdr_p.is_file() and ldr_p.is_file():
             report.skipped.append(fid)
         else:
-            todo.append((fid, str(raw_p), str(hdr_p), str(ldr_p), ldr_auto_bright))
+            todo.append((fid, str(raw_p), str(hdr_p), str(ldr_p), ldr_extraction))
 
     workers = max(1, int(workers or os.cpu_count() or 1))
     workers = min(workers, max(1, len(todo)))
@@ -429,6 +514,11 @@ def extract_scene(scene_dir, *, force: bool = False, workers: int | None = None,
     for fid, *_ in todo:  # report in groundtruth order
         err = results.get(fid)
         (report.errors.append(err) if err else report.decoded.append(fid))
+    if not report.errors:
+        import json
+
+        _atomic_write_bytes(record_path, (json.dumps(extraction_record(ldr_extraction), indent=1,
+                                                     sort_keys=True) + "\n").encode())
     report.problems = verify_scene(scene)
     report.seconds = time.perf_counter() - t0
     return report

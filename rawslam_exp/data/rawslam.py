@@ -4,13 +4,17 @@ Folder contract (DESIGN.md, "Scene folder"): ``groundtruth.txt`` (``frame_id tim
 rot_z``), ``my_dataset.yaml`` (``fx fy cx cy width height depth_scale``), ``hdr/<id>.png`` (uint16, linear),
 ``ldr/<id>.png`` (uint8, gamma 2.2), ``depth/<id>.png`` (uint16, metres = value / depth_scale), optional
 ``imu/<id>.npy`` (7-vector ``dt ax ay az gx gy gz``), and for synthetic scenes ``exposure.txt``
-(``frame_id exposure_s``) and ``radiance/<id>.npy`` (noise-free linear radiance H×W×3 on the hdr/65535 scale).
+(``frame_id exposure_s``) and ``radiance/<id>.npy`` (noise-free linear radiance H×W×3 on the hdr/65535 scale),
+and ``extraction.json`` (the RAW → HDR/LDR extraction that wrote hdr/ and ldr/, ``data/raw.py``; part of the
+digest).
 
 This module reads a scene at its native resolution; ``scene.py`` downsamples and caches.
 """
 from __future__ import annotations
 
 from pathlib import Path
+
+import logging
 
 import cv2
 import numpy as np
@@ -21,6 +25,8 @@ from .poses import read_rawslam_groundtruth
 YAML_KEYS = ("fx", "fy", "cx", "cy", "width", "height", "depth_scale")
 STREAMS = {16: ("hdr", np.uint16, 65535.0, "16-bit HDR stream"), 8: ("ldr", np.uint8, 255.0, "8-bit LDR stream")}
 EXTRACT_HINT = "python -m rawslam_exp.data extract {path}"
+
+log = logging.getLogger(__name__)
 
 
 def read_dataset_yaml(path: Path) -> dict:
@@ -92,8 +98,10 @@ class RawSlamScene:
 
     dataset = "rawslam"
 
-    def __init__(self, path: str | Path, name: str | None = None, dataset: str = "rawslam"):
+    def __init__(self, path: str | Path, name: str | None = None, dataset: str = "rawslam",
+                 ldr_extraction: str | None = None):
         self.path = Path(path)
+        self.ldr_extraction = ldr_extraction  # the extraction the run asks for (None: whatever is on disk)
         self.name = name or self.path.name
         self.dataset = dataset
         if not self.path.is_dir():
@@ -127,7 +135,7 @@ class RawSlamScene:
         return [self.path / d for d in ("hdr", "ldr", "depth", "imu", "radiance")]
 
     def _meta_files(self) -> list[Path]:
-        return [self.path / f for f in ("groundtruth.txt", "my_dataset.yaml", "exposure.txt")]
+        return [self.path / f for f in ("groundtruth.txt", "my_dataset.yaml", "exposure.txt", "extraction.json")]
 
     @property
     def digest(self) -> str:
@@ -163,6 +171,8 @@ class RawSlamScene:
                  radiance: bool = False) -> None:
         """Every selected frame's files exist; the first frame decodes with the right dtype and size."""
         self.check_bitdepth(bitdepth)
+        if bitdepth == 8:
+            self.check_ldr_extraction()
         stream_dir = self.path / STREAMS[bitdepth][0]
         if not stream_dir.is_dir():
             raw = self.path / "raw"
@@ -181,6 +191,24 @@ class RawSlamScene:
                 + ", ".join(str(p) for p in missing[:5]) + (" …" if len(missing) > 5 else ""))
         if decode_first and indices:
             self.decode(indices[0], bitdepth)
+
+    def check_ldr_extraction(self) -> None:
+        """The folder's ``extraction.json`` names the LDR extraction the run asks for; a folder without one
+        (extracted before the record existed, or made by hand) is read with a warning."""
+        from .raw import EXTRACTION_FILE, read_extraction
+
+        if self.ldr_extraction is None or not (self.path / "ldr").is_dir():
+            return
+        rec = read_extraction(self.path)
+        if rec is None:
+            log.warning("%s: no %s: the LDR stream's extraction is unknown (assumed %s); re-extract with `%s "
+                        "--ldr-extraction %s` to record it", self.path, EXTRACTION_FILE, self.ldr_extraction,
+                        EXTRACT_HINT.format(path=self.path), self.ldr_extraction)
+        elif rec["ldr_extraction"] != self.ldr_extraction:
+            raise ValueError(f"{self.path / EXTRACTION_FILE}: ldr/ was extracted with ldr_extraction="
+                             f"{rec['ldr_extraction']!r}, the run asks for {self.ldr_extraction!r}; re-extract with "
+                             f"`{EXTRACT_HINT.format(path=self.path)} --ldr-extraction {self.ldr_extraction}` or "
+                             f"set scene.ldr_extraction={rec['ldr_extraction']}")
 
     def decode(self, i: int, bitdepth: int) -> tuple[np.ndarray, np.ndarray]:
         self.check_bitdepth(bitdepth)

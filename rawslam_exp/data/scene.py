@@ -9,7 +9,11 @@ memory-mapped arrays instead of PNGs.
 
 Downsampling (``resize_image``, ``resize_depth``, ``scale_intrinsics``):
 
-- Images are resized in float32 with ``cv2.INTER_AREA`` (box filter; no quantisation on the way).
+- Images are resized in float32 with ``cv2.INTER_AREA`` (box filter), then rounded to the stream's bit-depth
+  grid (``k/255`` or ``k/65535``, :func:`quantize_to_bitdepth`), as a camera delivering frames at the engine's
+  size would: area averaging alone dithers the 8-bit quantisation away (9 codes averaged per pixel on the
+  synthetic 480 × 270 → 160 × 90 scenes), so the LDR stream would carry more levels than an 8-bit camera.
+  ``scene.requantize=false`` keeps the float average (issue 15, item 5; the knob enters the cache key).
 - Intrinsics use the pixel-centre convention (pixel ``u`` covers ``[u − ½, u + ½]``, centre at ``u``):
   ``fx' = fx·W'/W0``, ``cx' = (cx + ½)·W'/W0 − ½`` (same for y with H'/H0). Scaling ``cx`` alone would
   shift the principal point by ``½(1 − W'/W0)`` pixels.
@@ -60,6 +64,12 @@ def resize_image(img: np.ndarray, w: int, h: int) -> np.ndarray:
     return cv2.resize(img, (w, h), interpolation=interp)
 
 
+def quantize_to_bitdepth(img: np.ndarray, bitdepth: int) -> np.ndarray:
+    """Round a [0, 1] float image to the ``bitdepth`` grid: ``round(x · (2^b − 1)) / (2^b − 1)``, float32."""
+    levels = np.float32({8: 255.0, 16: 65535.0}[int(bitdepth)])
+    return (np.rint(np.asarray(img, dtype=np.float32) * levels) / levels).astype(np.float32)
+
+
 def _block_index(n0: int, n: int) -> tuple[np.ndarray, int]:
     """(n, kmax) source indices of each target block along one axis, -1 padded; kmax = largest block."""
     owner = (np.arange(n0) * n) // n0  # target index of each source pixel
@@ -98,16 +108,38 @@ def resize_depth(depth: np.ndarray, w: int, h: int) -> np.ndarray:
 
 
 # --- config access -----------------------------------------------------------------------------------
+def _scene_file(cfg: Any) -> str:
+    """Where a scene config comes from, for error messages: ``conf/scene/<dataset>/<name>.yaml``."""
+    parts = []
+    for key in ("dataset", "name"):
+        try:
+            v = cfg.get(key) if isinstance(cfg, dict) else getattr(cfg, key, None)
+        except Exception:  # noqa: BLE001 - only for the message
+            v = None
+        parts.append(str(getattr(v, "value", v)) if v is not None else None)
+    return f"conf/scene/{parts[0]}/{parts[1]}.yaml" if all(parts) else "the scene config"
+
+
 def _get(cfg: Any, key: str, default: Any = None) -> Any:
-    """Read a field from a dataclass, DictConfig or dict scene config."""
+    """Read a field from a dataclass, DictConfig or dict scene config; an absent key gives ``default``.
+
+    A key that is present but unusable — OmegaConf's mandatory ``???`` left unset, or an interpolation that
+    does not resolve — raises ``ValueError`` naming the scene file and the key (never silently ``default``).
+    """
     if isinstance(cfg, dict):
         return cfg.get(key, default)
+    from omegaconf.errors import MissingMandatoryValue
+
     try:
         val = getattr(cfg, key)
+    except MissingMandatoryValue:
+        raise ValueError(f"{_scene_file(cfg)}: mandatory key scene.{key} is not set ('???'); set it there or "
+                         f"pass scene.{key}=… on the command line") from None
     except (AttributeError, KeyError):
         return default
-    except Exception:  # omegaconf MissingMandatoryValue and friends
-        return default
+    except Exception as exc:  # an interpolation that does not resolve, …
+        raise ValueError(f"{_scene_file(cfg)}: key scene.{key} cannot be read: {type(exc).__name__}: "
+                         f"{str(exc).splitlines()[0] if str(exc) else ''}") from None
     return default if val is None and default is not None else val
 
 
@@ -166,6 +198,7 @@ class SceneStream:
     indices: list[int] = field(repr=False)
     cache: FrameCache | None = field(default=None, repr=False)
     has_radiance: bool = False
+    requantize: bool = True  # round the resized image to the bit-depth grid (module docstring)
 
     def __post_init__(self):
         self.frames = _Frames(self)
@@ -199,7 +232,10 @@ class SceneStream:
             if hit is not None:
                 return hit
         image, depth = self.source.decode(j, self.bitdepth)
-        out = {"image": resize_image(image, self.width, self.height).transpose(2, 0, 1),
+        image = resize_image(image, self.width, self.height)
+        if self.requantize:
+            image = quantize_to_bitdepth(image, self.bitdepth)
+        out = {"image": image.transpose(2, 0, 1),
                "depth": resize_depth(depth, self.width, self.height)}
         if self.has_radiance:
             out["radiance"] = resize_image(self.source.decode_radiance(j), self.width, self.height).transpose(2, 0, 1)
@@ -236,7 +272,11 @@ def _select(n: int, stride: int, max_frames: int | None) -> list[int]:
 
 
 def open_source(scene_cfg: Any):
-    """Build the native-resolution loader (``RawSlamScene`` or ``TumScene``) of a scene config."""
+    """Build the native-resolution loader (``RawSlamScene`` or ``TumScene``) of a scene config.
+
+    RawSLAM-format scenes (real and synthetic) are read with the config's ``ldr_extraction`` (default
+    ``paper_isp``, ``data/raw.py``): a synthetic scene is (re-)extracted with it, a real one must have been.
+    """
     dataset = _get(scene_cfg, "dataset")
     dataset = getattr(dataset, "value", dataset)  # the Hydra schema uses an Enum; streams carry the plain string
     name = _get(scene_cfg, "name")
@@ -244,10 +284,13 @@ def open_source(scene_cfg: Any):
         raise ValueError(f"scene.dataset must be one of {', '.join(DATASETS)}, got {dataset!r}")
     root = resolve_data_root(_get(scene_cfg, "root"), dataset)
     folder = _get(scene_cfg, "folder") or name
+    from .raw import DEFAULT_LDR_EXTRACTION, check_ldr_extraction
+
+    ldr_extraction = check_ldr_extraction(_get(scene_cfg, "ldr_extraction", DEFAULT_LDR_EXTRACTION))
     if dataset == "rawslam":
         from .rawslam import RawSlamScene
 
-        return RawSlamScene(root / folder, name=name, dataset="rawslam")
+        return RawSlamScene(root / folder, name=name, dataset="rawslam", ldr_extraction=ldr_extraction)
     if dataset == "tum":
         from .tum import TumScene
 
@@ -262,8 +305,8 @@ def open_source(scene_cfg: Any):
         knobs = {str(k): v for k, v in knobs.items()}
     path = ensure_scene(preset, root, frames=_get(scene_cfg, "synth_frames"), width=_get(scene_cfg, "synth_width"),
                         height=_get(scene_cfg, "synth_height"), seed=int(_get(scene_cfg, "synth_seed", 0) or 0),
-                        **knobs)
-    return RawSlamScene(Path(path), name=name or preset, dataset="synthetic")
+                        ldr_extraction=ldr_extraction, **knobs)
+    return RawSlamScene(Path(path), name=name or preset, dataset="synthetic", ldr_extraction=ldr_extraction)
 
 
 def open_scene(scene_cfg: Any, *, bitdepth: int, width: int, height: int | None = None,
@@ -271,7 +314,8 @@ def open_scene(scene_cfg: Any, *, bitdepth: int, width: int, height: int | None 
     """Open ``cfg.scene`` at ``bitdepth`` on a ``width`` × ``height`` grid (height None → aspect ratio).
 
     ``cache_dir`` None → ``$RAWSLAM_CACHE`` or ``<repo>/.rawslam_cache``; ``use_cache=False`` decodes
-    every access and writes nothing.
+    every access and writes nothing. ``scene.requantize`` (default true) rounds the resized image to the
+    bit-depth grid.
     """
     bitdepth = int(bitdepth)
     if bitdepth not in (8, 16):
@@ -283,11 +327,14 @@ def open_scene(scene_cfg: Any, *, bitdepth: int, width: int, height: int | None 
     # Radiance is the 16-bit clean reference (psnr_mu_clean); an 8-bit run never needs it.
     has_radiance = bool(getattr(src, "has_radiance", False)) and bitdepth == 16
     K = scale_intrinsics(src.K0, src.width0, src.height0, w, h)
+    requantize = _get(scene_cfg, "requantize", True)
+    if not isinstance(requantize, bool):
+        raise ValueError(f"{_scene_file(scene_cfg)}: scene.requantize must be true or false, got {requantize!r}")
 
     cache = None
     if use_cache:
         options = {"dataset": src.dataset, "radiance": has_radiance, "camera": getattr(src, "camera", None),
-                   "association": getattr(src, "association_source", None)}
+                   "association": getattr(src, "association_source", None), "requantize": requantize}
         key = cache_key(digest=src.digest, mtimes=src.mtimes(), bitdepth=bitdepth, width=w, height=h,
                         options=options)
         meta = {"scene": src.name, "dataset": src.dataset, "path": str(src.path), "digest": src.digest,
@@ -299,7 +346,8 @@ def open_scene(scene_cfg: Any, *, bitdepth: int, width: int, height: int | None 
     first_cached = cache is not None and bool(indices) and cache.has(src.frame_ids[indices[0]], names)
     src.validate(bitdepth, indices, decode_first=False, radiance=has_radiance)
     stream = SceneStream(name=src.name, dataset=src.dataset, path=src.path, digest=src.digest, bitdepth=bitdepth,
-                         width=w, height=h, K=K, source=src, indices=indices, cache=cache, has_radiance=has_radiance)
+                         width=w, height=h, K=K, source=src, indices=indices, cache=cache, has_radiance=has_radiance,
+                         requantize=requantize)
     # Decode the first frame now, so a wrong dtype or size fails at open; a cached first frame was decoded
     # and checked when it was stored, so its PNG is not read again.
     if indices and not first_cached:

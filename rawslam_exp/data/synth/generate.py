@@ -14,7 +14,8 @@ Scene folder (``out_dir`` is the scene folder itself)::
     labels/000000.png …     uint8 material id per pixel at the mid-exposure pose (legend: materials.json)
     materials.json          material legend (name, kind, textured, glass, …)
     synth_params.json       every SynthParams field, the seed and the generator version
-    hdr/ ldr/               written by ``extract_scene``
+    hdr/ ldr/               written by ``extract_scene`` (the same extraction as real captures)
+    extraction.json         which LDR extraction wrote ldr/ (``paper_isp`` by default, ``data/raw.py``)
 
 ``radiance/``: the expected value of ``hdr/65535`` before noise — ``radiance · exposure · sensitivity``
 averaged over the motion-blur sub-frames, per channel at every pixel (no mosaic, no PRNU, no noise, no
@@ -275,13 +276,13 @@ def _install(tmp: Path, out_dir: Path) -> None:
 
 def generate_scene(preset: "str | SynthParams", out_dir, *, frames: int | None = None, width: int | None = None,
                    height: int | None = None, seed: int = 0, extract: bool = True, progress: bool = True,
-                   workers: int | None = None, **overrides) -> Path:
+                   workers: int | None = None, ldr_extraction: str = "paper_isp", **overrides) -> Path:
     """Generate a synthetic scene at ``out_dir`` (the scene folder itself) and return its path.
 
     ``preset``: a name in ``PRESETS`` or a ``SynthParams``; ``frames``/``width``/``height`` and any
     ``SynthParams`` field (``**overrides``) override it. Built in a temp folder beside ``out_dir`` (extracted
-    there too when ``extract``) and renamed into place at the end, so ``out_dir`` is either absent or complete.
-    Deterministic for a seed. Raises ``KeyError`` for an unknown preset, ``ValueError`` for a bad field.
+    there too when ``extract``, with ``ldr_extraction``) and renamed into place at the end, so ``out_dir`` is
+    either absent or complete. Deterministic for a seed. Raises ``KeyError`` for an unknown preset, ``ValueError`` for a bad field.
     """
     p = resolve_params(preset, frames=frames, width=width, height=height, **overrides)
     out_dir = Path(out_dir).absolute()
@@ -295,7 +296,7 @@ def generate_scene(preset: "str | SynthParams", out_dir, *, frames: int | None =
             if multiprocessing.current_process().daemon:
                 workers = 1  # a daemonic worker (e.g. a multiprocessing.Pool job) may not start processes
             t0 = time.perf_counter()
-            report = extract_scene(tmp, workers=workers, progress=progress)
+            report = extract_scene(tmp, workers=workers, progress=progress, ldr_extraction=ldr_extraction)
             if not report.ok:
                 problems = (report.errors + report.problems)[:5]
                 raise RuntimeError(f"{out_dir}: extraction of the generated scene failed: " + "; ".join(problems))
@@ -308,29 +309,46 @@ def generate_scene(preset: "str | SynthParams", out_dir, *, frames: int | None =
     return out_dir
 
 
-def scene_name(p: SynthParams, seed: int) -> str:
-    """Cache folder name: preset, size, frames, seed and a digest of every field + the generator version."""
-    return f"{p.preset}_{p.width}x{p.height}_n{p.n_frames}_seed{seed}_{p.digest()[:8]}"
+def scene_name(p: SynthParams, seed: int, ldr_extraction: str = "paper_isp") -> str:
+    """Cache folder name: preset, size, frames, seed and a digest of every field + the generator version; a
+    non-default LDR extraction gets its own folder (``…_ldr-same_scaling``), so both can be read at once."""
+    base = f"{p.preset}_{p.width}x{p.height}_n{p.n_frames}_seed{seed}_{p.digest()[:8]}"
+    return base if ldr_extraction == "paper_isp" else f"{base}_ldr-{ldr_extraction}"
 
 
 def ensure_scene(preset: "str | SynthParams", root, *, frames: int | None = None, width: int | None = None,
-                 height: int | None = None, seed: int = 0, progress: bool = True, **overrides) -> Path:
+                 height: int | None = None, seed: int = 0, progress: bool = True, ldr_extraction: str = "paper_isp",
+                 **overrides) -> Path:
     """``<root>/<scene_name>``, generated on first use under ``filelock.FileLock(<dir>.lock)``: a second process
-    waits for the first and reuses its scene. Stale temp folders of that scene (a crashed run) are removed."""
+    waits for the first and reuses its scene. Stale temp folders of that scene (a crashed run) are removed.
+
+    A complete folder whose ``extraction.json`` is missing or names another extraction (written before the
+    record existed) is re-extracted in place under the same lock; nothing else of it is rendered again."""
     from filelock import FileLock
 
+    from rawslam_exp.data.raw import check_ldr_extraction, extract_scene, extraction_matches
+
+    ldr_extraction = check_ldr_extraction(ldr_extraction)
     p = resolve_params(preset, frames=frames, width=width, height=height, **overrides)
     root = Path(root).absolute()
     root.mkdir(parents=True, exist_ok=True)
-    path = root / scene_name(p, seed)
-    if _complete(path):
+    path = root / scene_name(p, seed, ldr_extraction)
+    if _complete(path) and extraction_matches(path, ldr_extraction):
         return path
     with FileLock(str(path) + ".lock"):
         if _complete(path):
+            if not extraction_matches(path, ldr_extraction):
+                import multiprocessing
+
+                workers = 1 if multiprocessing.current_process().daemon else None
+                report = extract_scene(path, workers=workers, progress=progress, ldr_extraction=ldr_extraction)
+                if not report.ok:
+                    raise RuntimeError(f"{path}: re-extraction with ldr_extraction={ldr_extraction} failed: "
+                                       + "; ".join((report.errors + report.problems)[:5]))
             return path
         for stale in root.glob(f".{path.name}.tmp-*"):
             shutil.rmtree(stale, ignore_errors=True)
-        generate_scene(p, path, seed=seed, extract=True, progress=progress)
+        generate_scene(p, path, seed=seed, extract=True, progress=progress, ldr_extraction=ldr_extraction)
     return path
 
 
@@ -339,9 +357,10 @@ def _complete(path: Path) -> bool:
 
 
 def scene_digest(scene_dir) -> str:
-    """Cheap content digest: sha256 of my_dataset.yaml, groundtruth.txt, exposure.txt and synth_params.json."""
+    """Cheap content digest: sha256 of my_dataset.yaml, groundtruth.txt, exposure.txt, synth_params.json and
+    extraction.json."""
     h = hashlib.sha256()
-    for name in ("my_dataset.yaml", "groundtruth.txt", "exposure.txt", "synth_params.json"):
+    for name in ("my_dataset.yaml", "groundtruth.txt", "exposure.txt", "synth_params.json", "extraction.json"):
         f = Path(scene_dir) / name
         if f.is_file():
             h.update(name.encode() + b"\0" + f.read_bytes())
