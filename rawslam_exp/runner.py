@@ -196,7 +196,7 @@ def run_seed(cfg: DictConfig, seed: int, seed_dir: str | Path, *, progress: bool
         if why:
             reasons["lpips"] = why
         outcome = evaluate_result(result, scene, fail_ate_m=cfg.scene.fail_ate_m, eval_every=int(cfg.eval.every),
-                                  lpips=lpips_scorer, crashed_reason=crashed)
+                                  lpips=lpips_scorer, crashed_reason=crashed, backbone=str(cfg.backbone.name))
         outcome.reasons.update(reasons)
         write_outputs(seed_dir, scene, result, outcome)
     else:

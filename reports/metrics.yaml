@@ -3,6 +3,7 @@
 ate_rmse_cm:     {label: "ATE RMSE (cm)",  tex: "\\textbf{ATE RMSE} (cm)",     better: lower,  digits: 2}
 ate_rmse_kf_cm:  {label: "ATE RMSE KF (cm)", tex: "\\textbf{ATE RMSE} KF (cm)", better: lower, digits: 2}
 ate_mean_cm:     {label: "ATE mean (cm)",  tex: "\\textbf{ATE mean} (cm)",     better: lower,  digits: 2}
+ate_paper_cm:    {label: "ATE (cm, backbone's protocol)", tex: "\\textbf{ATE} (cm)", better: lower, digits: 2}
 psnr:            {label: "PSNR (dB)",      tex: "\\textbf{PSNR} (dB)",         better: higher, digits: 2}
 ssim:            {label: "SSIM",           tex: "\\textbf{SSIM}",              better: higher, digits: 3}
 lpips:           {label: "LPIPS",          tex: "\\textbf{LPIPS}",             better: lower,  digits: 3}

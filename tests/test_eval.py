@@ -257,11 +257,14 @@ def test_rendering_metrics_per_frame_mean_and_keys():
     assert set(m16) == {"psnr", "ssim", "psnr_mu", "psnr_mu_clean"}
     m8 = I.rendering_metrics([r2, r2], [g, g], 8)
     assert set(m8) == {"psnr", "ssim"}
-    # Averaged per frame (MonoGS), not pooled: one finite frame + one identical frame → inf.
-    assert m16["psnr"] == math.inf
+    # Averaged per frame (MonoGS), not pooled; the identical frame (PSNR inf) counts as the 100 dB cap, so the
+    # mean stays finite (issue 15, item 10).
+    t1, t2 = I.tonemap_for_eval(r2, 16), I.tonemap_for_eval(g, 16)
+    assert m16["psnr"] == pytest.approx((I.PSNR_MAX_DB + I.psnr(t1, t2)) / 2, rel=1e-12)
+    assert math.isfinite(m16["psnr"]) and I.psnr(I.tonemap_for_eval(r1, 16), t2) == math.inf
     assert m8["psnr"] == pytest.approx(I.psnr(r2, g), rel=1e-12)
     pm = [I.psnr_mu(r1, g), I.psnr_mu(r2, g)]
-    assert math.isinf(m16["psnr_mu"]) and math.isinf(pm[0])
+    assert math.isinf(pm[0]) and m16["psnr_mu"] == pytest.approx((I.PSNR_MAX_DB + pm[1]) / 2, rel=1e-12)
     m = I.rendering_metrics([r2, r2 * 0 + 0.3], [g, g], 16)
     assert m["psnr_mu"] == pytest.approx((I.psnr_mu(r2, g) + I.psnr_mu(r2 * 0 + 0.3, g)) / 2, rel=1e-12)
     assert m["psnr"] == pytest.approx((I.psnr(I.tonemap_for_eval(r2, 16), I.tonemap_for_eval(g, 16))
@@ -291,15 +294,32 @@ def test_fps():
         D.fps(10, 0.0, 0.0)
 
 
+def test_tum_rpy_trackers_are_not_failed_by_the_path_fraction():
+    """fr1_rpy_test-like numbers: 28 cm of GT path; the LDR baseline at 2.87 cm, ORB-SLAM2 at 3.34 cm, zero
+    motion at 4.05 cm. Under the old 10 %-of-path rule (2.8 cm) every tracker failed; the paper's 2.5 m keeps them,
+    while the synthetic scenes keep 10 % of their path."""
+    from rawslam_exp.config import compose
+
+    cfg = compose(["scene=tum/fr1_rpy_test"])
+    threshold = F.failure_threshold_m("tum", 0.28, cfg.scene.fail_ate_m)
+    assert threshold == 2.5
+    for ate_m in (0.0287, 0.0334, 0.0405):
+        assert F.classify_run(ate_rmse_m=ate_m, threshold_m=threshold) == ("ok", None)
+    assert F.classify_run(ate_rmse_m=2.6, threshold_m=threshold)[0] == "failed"
+    assert F.failure_threshold_m("synthetic", 0.28) == pytest.approx(0.028)
+    assert F.classify_run(ate_rmse_m=0.0287, threshold_m=F.failure_threshold_m("synthetic", 0.28))[0] == "failed"
+
+
 def test_failure_threshold_and_rule():
     assert F.failure_threshold_m("rawslam", 20.0) == 2.5
     assert F.failure_threshold_m("synthetic", 4.0) == pytest.approx(0.4)
-    assert F.failure_threshold_m("tum", 12.0) == pytest.approx(1.2)
+    assert F.failure_threshold_m("tum", 12.0) == 2.5  # the paper's rule on TUM (issue 15, item 8)
+    assert F.failure_threshold_m("tum", None) == 2.5  # no path length needed
     assert F.failure_threshold_m("tum", 12.0, fail_ate_m=0.3) == 0.3
     with pytest.raises(ValueError, match="dataset"):
         F.failure_threshold_m("kitti", 1.0)
     with pytest.raises(ValueError, match="path length"):
-        F.failure_threshold_m("tum", None)
+        F.failure_threshold_m("synthetic", None)
     assert F.classify_run(ate_rmse_m=0.1, threshold_m=0.4) == ("ok", None)
     assert F.classify_run() == ("ok", None)
     st, why = F.classify_run(ate_rmse_m=0.5, threshold_m=0.4)
@@ -392,3 +412,83 @@ def test_stationary_estimate_has_the_centroid_ate():
     assert r.rmse_cm == pytest.approx(100 * np.sqrt(0.02 ** 2 + 0.02 ** 2))  # each corner to the centre
     # and it is never better than a moving estimate that follows the GT
     assert ate(gt, gt).rmse_cm < r.rmse_cm
+
+
+# ---------------------------------------------------------------- issue 15: ate_paper_cm, honest edges
+
+def _evo_ape(gt: np.ndarray, est: np.ndarray) -> dict:
+    """evo's own APE (translation part, SE(3) Umeyama) statistics in cm, straight from evo's API."""
+    from evo.core import metrics
+    from evo.core.trajectory import PosePath3D
+
+    ref, e = PosePath3D(poses_se3=list(gt)), PosePath3D(poses_se3=list(est))
+    e.align(ref, correct_scale=False)
+    ape = metrics.APE(metrics.PoseRelation.translation_part)
+    ape.process_data((ref, e))
+    return {k: 100.0 * v for k, v in ape.get_all_statistics().items()}
+
+
+def _noisy_run(n: int = 40, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    gt = _helix(n)
+    est = _rigid() @ gt
+    est[:, :3, 3] += np.random.default_rng(seed).normal(0, 0.03, (n, 3))
+    return gt, est
+
+
+def test_ate_paper_follows_each_backbones_protocol():
+    gt, est = _noisy_run()
+    kf = [0, 6, 13, 20, 27, 33, 39]
+    on_kf, on_all = _evo_ape(gt[kf], est[kf]), _evo_ape(gt, est)
+    # MonoGS eval_ate: keyframes, evo SE(3), RMSE
+    assert T.ate_paper(gt, est, kf, "monogs") == pytest.approx(on_kf["rmse"], rel=1e-9)
+    # SplaTAM evaluate_ate: all frames, mean of the aligned errors
+    assert T.ate_paper(gt, est, kf, "splatam") == pytest.approx(on_all["mean"], rel=1e-9)
+    # Gaussian-SLAM, ORB-SLAM2, external systems (any name), zero motion: all frames, RMSE
+    for name in ("gaussian_slam", "orbslam2", "external", "droid_w", "static"):
+        assert T.ate_paper(gt, est, kf, name) == pytest.approx(on_all["rmse"], rel=1e-9)
+    assert on_kf["rmse"] != pytest.approx(on_all["rmse"], rel=1e-3)  # the protocols do differ here
+    with pytest.raises(ValueError, match="keyframes"):
+        T.ate_paper(gt, est, [], "monogs")
+
+
+class _Scene:
+    """The slice of a SceneStream that ``evaluate_result`` reads."""
+
+    def __init__(self, gt: np.ndarray, dataset: str = "synthetic"):
+        self.gt_c2w, self.dataset, self.bitdepth, self.frames = gt, dataset, 8, [None] * len(gt)
+        self.gt_path_length_m = T.path_length_m(gt)
+
+
+def _result(est: np.ndarray, keyframes: list[int]):
+    from backbones import BackboneResult
+
+    return BackboneResult(est_c2w=est, frame_indices=list(range(len(est))), keyframes=keyframes, renders={},
+                          n_gaussians=0, tracking_s=1.0, mapping_s=1.0, frame_log=[], renders_map=False)
+
+
+def test_evaluate_result_logs_ate_paper_cm_of_a_monogs_run_as_evo_on_its_keyframes():
+    from rawslam_exp.eval.evaluate import evaluate_result
+
+    gt, est = _noisy_run()
+    kf = [0, 10, 20, 30, 39]
+    out = evaluate_result(_result(est, kf), _Scene(gt, "rawslam"), fail_ate_m=None, eval_every=5, backbone="monogs")
+    assert out.status == "ok"
+    assert out.metrics["ate_paper_cm"] == pytest.approx(_evo_ape(gt[kf], est[kf])["rmse"], rel=1e-9)
+    assert out.metrics["ate_paper_cm"] == out.metrics["ate_rmse_kf_cm"]
+    none = evaluate_result(_result(est, kf), _Scene(gt, "rawslam"), fail_ate_m=None, eval_every=5)
+    assert "ate_paper_cm" not in none.metrics and "ate_paper_cm" in none.reasons
+
+
+def test_a_degenerate_ate_alignment_fails_the_run_with_a_reason():
+    """GT on a line (a pure dolly): Umeyama's covariance is rank-deficient, so there is no ATE; the run is not
+    left ``ok`` without its headline metric."""
+    from rawslam_exp.eval.evaluate import evaluate_result
+
+    n = 10
+    gt = np.tile(np.eye(4), (n, 1, 1))
+    gt[:, 0, 3] = np.linspace(0, 1, n)
+    est = gt.copy()
+    est[:, 0, 3] *= 1.01
+    out = evaluate_result(_result(est, [0, 5]), _Scene(gt), fail_ate_m=None, eval_every=5, backbone="monogs")
+    assert "ate_rmse_cm" not in out.metrics and "ate_rmse_cm" in out.reasons
+    assert out.status == "failed" and out.reason.startswith("no ATE: ")

@@ -378,3 +378,18 @@ def test_tum_caption_names_missing_sequences_and_per_scene_paper_lines(tmp_path,
     df = pd.read_csv(pd.io.common.StringIO(render.to_csv(res, compare=True)))
     mean = df[(df["method"] == "ours_ldr") & (df["scene"] == "mean")].iloc[0]
     assert mean["ate_rmse_cm_paper"] == pytest.approx(1.64) and mean["ate_rmse_cm_delta"] == pytest.approx(2.05 - 1.64)
+
+
+def test_compare_published_reads_ate_paper_cm_by_default(main_store, tmp_path, monkeypatch):
+    """--compare-published compares each backbone's own ATE protocol (ate_paper_cm) unless --ate says otherwise."""
+    import rawslam_exp.report.__main__ as cli
+
+    seen = []
+    monkeypatch.setattr(cli, "run_tables", lambda tables, **kw: seen.append(kw["ate"]) or {})
+    assert cli.main(["main", "--tracking-uri", main_store, "--out", str(tmp_path), "--compare-published"]) == 0
+    assert cli.main(["main", "--tracking-uri", main_store, "--out", str(tmp_path)]) == 0
+    assert cli.main(["main", "--tracking-uri", main_store, "--out", str(tmp_path), "--compare-published",
+                     "--ate", "ate_rmse_cm"]) == 0
+    assert seen == ["ate_paper_cm", "ate_rmse_cm", "ate_rmse_cm"]
+    res = build_table("main", load_seed_runs(main_store, "rawslam", sweep="main"), ate="ate_paper_cm", compare=True)
+    assert "ate_paper_cm" in res.entries[0].columns and any("ate_paper_cm" in n for n in res.notes)

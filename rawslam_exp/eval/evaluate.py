@@ -2,6 +2,11 @@
 
 Glue only: each metric is its own function in ``trajectory``, ``image``, ``depth``; the rule is in
 ``failure``. Metrics that cannot be computed are absent, with the reason in ``EvalOutcome.reasons``.
+
+A run with finite poses whose ATE cannot be computed (a degenerate alignment, fewer than 3 poses) is
+``failed`` with the reason ``no ATE: …``: an ``ok`` run always carries its headline metric, and the failure
+rule's ATE test is never skipped silently (issue 15, item 10). ``ate_paper_cm`` follows the run's backbone's
+own upstream protocol (``trajectory.ate_paper``); it needs ``backbone``.
 """
 from __future__ import annotations
 
@@ -14,7 +19,7 @@ from backbones import BackboneResult
 from rawslam_exp.eval.depth import depth_metrics, fps
 from rawslam_exp.eval.failure import classify_run, failure_threshold_m
 from rawslam_exp.eval.image import eval_frame_indices, rendering_metrics
-from rawslam_exp.eval.trajectory import ate_metrics, rpe
+from rawslam_exp.eval.trajectory import ate_metrics, ate_paper, rpe
 
 
 @dataclass
@@ -33,8 +38,12 @@ def render_indices_for(n_frames: int, every: int) -> Callable[[list[int]], list[
 
 def evaluate_result(result: BackboneResult, scene, *, fail_ate_m: float | None, eval_every: int,
                     lpips: Callable | None = None, crashed_reason: str | None = None,
-                    n_expected: int | None = None) -> EvalOutcome:
-    """Metrics of one seed run and its status under the failure rule (DESIGN.md, "Evaluation")."""
+                    n_expected: int | None = None, backbone: str | None = None) -> EvalOutcome:
+    """Metrics of one seed run and its status under the failure rule (DESIGN.md, "Evaluation").
+
+    ``backbone``: the run's backbone name (``cfg.backbone.name``), which picks ``ate_paper_cm``'s protocol;
+    None leaves ``ate_paper_cm`` absent, with the reason.
+    """
     reasons: dict[str, str] = {}
     metrics: dict[str, float] = {"n_frames": float(result.n_frames), "n_keyframes": float(len(result.keyframes)),
                                  "n_gaussians": float(result.n_gaussians)}
@@ -54,8 +63,15 @@ def evaluate_result(result: BackboneResult, scene, *, fail_ate_m: float | None, 
             ate_m = metrics["ate_rmse_cm"] / 100.0
         except ValueError as exc:
             reasons["ate_rmse_cm"] = str(exc)
+        if ate_m is not None and backbone is None:
+            reasons["ate_paper_cm"] = "backbone not given to the evaluation"
+        elif ate_m is not None:
+            try:
+                metrics["ate_paper_cm"] = ate_paper(gt, est, kf_rows, backbone)
+            except ValueError as exc:
+                reasons["ate_paper_cm"] = str(exc)
     else:
-        reasons["ate_rmse_cm"] = "fewer than 3 finite poses"
+        reasons["ate_rmse_cm"] = "fewer than 3 finite poses" if finite else "non-finite state"
     if result.renders and finite:
         ids = sorted(result.renders)
         frames = [scene.frames[i] for i in ids]
@@ -75,5 +91,7 @@ def evaluate_result(result: BackboneResult, scene, *, fail_ate_m: float | None, 
     threshold = failure_threshold_m(scene.dataset, scene.gt_path_length_m, fail_ate_m)
     status, reason = classify_run(crashed_reason=crashed_reason, early_termination=early, finite=finite,
                                   ate_rmse_m=ate_m, threshold_m=threshold)
+    if status == "ok" and ate_m is None:  # GT and finite poses, yet no ATE: not a success without its metric
+        status, reason = "failed", f"no ATE: {reasons.get('ate_rmse_cm', 'not computed')}"
     return EvalOutcome(metrics=metrics, status=status, reason=reason, reasons=reasons,
                        eval_indices=sorted(result.renders))

@@ -17,6 +17,10 @@ import torch
 PERCENTILE = 99.0  # the white level: this percentile of the image …
 PERCENTILE_TARGET = 0.98  # … maps to this value before the sRGB curve
 MU = 5000.0  # PSNR-µ compression (paper, Eq. mulaw)
+#: Per-frame PSNR / PSNR-µ cap before averaging (dB): the MSE floored at 1e-10. A frame rendered identical
+#: to its GT (MSE 0, PSNR inf) would otherwise make the run's mean infinite; 100 dB is far above any real
+#: render (20–50 dB) yet finite, the usual way of keeping a mean of PSNRs defined (issue 15, item 10).
+PSNR_MAX_DB = 100.0
 
 
 def _t(x) -> torch.Tensor:
@@ -79,6 +83,11 @@ def psnr(a, b, valid=None) -> float:
     return math.inf if mse == 0.0 else 10.0 * math.log10(1.0 / mse)
 
 
+def capped(db: float, max_db: float = PSNR_MAX_DB) -> float:
+    """A per-frame PSNR capped at ``max_db`` (an identical frame's inf becomes ``max_db``), see ``PSNR_MAX_DB``."""
+    return min(float(db), float(max_db))
+
+
 def ssim(a, b) -> float:
     """Mean SSIM (Gaussian window 11, σ 1.5, data range 1) via ``kornia.metrics.ssim``.
 
@@ -136,7 +145,8 @@ def rendering_metrics(renders: Sequence, gts: Sequence, bitdepth: int, radiance:
     ``eval.lpips.load_lpips``) on ``tonemap_for_eval`` images; PSNR over GT elements > 0 when
     ``mask_zero_gt`` (MonoGS's ``mask = gt_image > 0``), SSIM and LPIPS over the full image.
     16-bit: ``psnr_mu`` on the linear images; ``psnr_mu_clean`` against ``radiance`` (noise-free radiance
-    of synthetic scenes) when given. Frames whose PSNR is infinite (identical) are kept as inf.
+    of synthetic scenes) when given. Each frame's PSNR and PSNR-µ is capped at ``PSNR_MAX_DB`` (100 dB) before
+    the mean, so one frame identical to its GT (PSNR inf) cannot make the mean infinite.
     """
     if len(renders) != len(gts):
         raise ValueError(f"rendering_metrics: {len(renders)} renders vs {len(gts)} ground-truth images")
@@ -155,12 +165,12 @@ def rendering_metrics(renders: Sequence, gts: Sequence, bitdepth: int, radiance:
         for i, (r, g) in enumerate(zip(renders, gts)):
             r, g = _t(r).clamp(0.0, 1.0), _t(g).clamp(0.0, 1.0)
             rt, gt_ = tonemap_for_eval(r, bitdepth), tonemap_for_eval(g, bitdepth)
-            acc["psnr"].append(psnr(rt, gt_, gt_ > 0 if mask_zero_gt else None))
+            acc["psnr"].append(capped(psnr(rt, gt_, gt_ > 0 if mask_zero_gt else None)))
             acc["ssim"].append(ssim(rt, gt_))
             if lpips is not None:
                 acc["lpips"].append(float(lpips(rt, gt_)))
             if bitdepth == 16:
-                acc["psnr_mu"].append(psnr_mu(r, g))
+                acc["psnr_mu"].append(capped(psnr_mu(r, g)))
                 if radiance is not None:
-                    acc["psnr_mu_clean"].append(psnr_mu(r, radiance[i]))
+                    acc["psnr_mu_clean"].append(capped(psnr_mu(r, radiance[i])))
     return {k: float(np.mean(v)) for k, v in acc.items()}

@@ -169,6 +169,53 @@ def ate_metrics(gt_c2w: np.ndarray, est_c2w: np.ndarray, keyframe_indices: Seque
     return out
 
 
+#: ``ate_paper_cm``: each tested system's own upstream ATE protocol → (frames scored, statistic). All align with
+#: a rigid SE(3) fit of the estimate onto the GT (Horn's closed form / Umeyama without scale: the same least-
+#: squares optimum; RGB-D, so no scale). See :func:`ate_paper`.
+PAPER_ATE_PROTOCOLS: dict[str, tuple[str, str]] = {
+    # muskie82/MonoGS utils/eval_utils.py::eval_ate → evaluate_evo: the keyframes' poses, evo
+    # ``traj_est.align(traj_ref, correct_scale=monocular)``, APE translation part, statistic rmse.
+    "monogs": ("keyframes", "rmse"),
+    # spla-tam/SplaTAM utils/eval_helpers.py::eval → evaluate_ate: every frame with a finite GT pose, Horn
+    # alignment (``align``), and ``trans_error.mean()`` — a mean, printed as "Final Average ATE RMSE".
+    "splatam": ("all", "mean"),
+    # VladimirYugay/Gaussian-SLAM src/evaluation/evaluate_trajectory.py::evaluate_trajectory: every frame with a
+    # finite GT pose, Horn alignment (``align_trajectories``), ``pose_error(...)["rmse"]`` of the aligned poses.
+    "gaussian_slam": ("all", "rmse"),
+    # ORB-SLAM2 (raulmur/ORB_SLAM2): CameraTrajectory.txt (every frame) scored by the TUM benchmark's
+    # evaluate_ate.py (Horn, RMSE); external systems and zero motion follow the same all-frame SE(3) RMSE.
+    "orbslam2": ("all", "rmse"),
+    "external": ("all", "rmse"),
+    "static": ("all", "rmse"),
+}
+#: Protocol of a backbone not listed (an external system recorded under its own name, e.g. droid_w).
+DEFAULT_PAPER_ATE_PROTOCOL = ("all", "rmse")
+
+
+def ate_paper(gt_c2w: np.ndarray, est_c2w: np.ndarray, keyframe_indices: Sequence[int] | None,
+              backbone: str) -> float:
+    """``ate_paper_cm``: the ATE (cm) as the run's backbone's own upstream evaluation computes it
+    (:data:`PAPER_ATE_PROTOCOLS`, each with its upstream file), so a comparison with published numbers compares
+    like with like (the paper keeps "alignment procedures consistent with the tested baselines").
+
+    ``monogs``: keyframes only, aligned on the keyframes, RMSE (= ``ate_rmse_kf_cm``); ``splatam``: all frames,
+    mean error; ``gaussian_slam``, ``orbslam2``, ``external``, ``static`` and any other name: all frames, RMSE.
+    Raises ``ValueError`` when the protocol's frames cannot be aligned (e.g. fewer than 3 keyframes).
+    """
+    frames, statistic = PAPER_ATE_PROTOCOLS.get(str(backbone), DEFAULT_PAPER_ATE_PROTOCOL)
+    gt = _as_poses("gt_c2w", gt_c2w)
+    est = _as_poses("est_c2w", est_c2w)
+    if frames == "keyframes":
+        kf = sorted({int(i) for i in (keyframe_indices or [])})
+        if not kf:
+            raise ValueError(f"ate_paper: the {backbone} protocol scores keyframes and there are none")
+        if kf[0] < 0 or kf[-1] >= len(gt):
+            raise ValueError(f"ate_paper: keyframe index out of range [0, {len(gt)}): {kf[0]}..{kf[-1]}")
+        gt, est = gt[kf], est[kf]
+    res = ate(gt, est, align="se3")
+    return res.rmse_cm if statistic == "rmse" else res.mean_cm
+
+
 def rpe(gt_c2w: np.ndarray, est_c2w: np.ndarray, *, delta: int = 1, align: Align = "none") -> RpeResult:
     """Relative pose error of the translation part between frames ``i`` and ``i + delta`` (evo RPE).
 

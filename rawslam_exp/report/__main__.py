@@ -1,5 +1,6 @@
 """``python -m rawslam_exp.report TABLE [--tracking-uri URI] [--experiment NAME] [--sweep NAME] [--out DIR]
-[--format tex,md,csv] [--ate ate_rmse_cm|ate_rmse_kf_cm|ate_mean_cm] [--compare-published] [--data-root DIR]``
+[--format tex,md,csv] [--ate ate_rmse_cm|ate_rmse_kf_cm|ate_mean_cm|ate_paper_cm] [--compare-published]
+[--data-root DIR]`` (``--compare-published`` shows ``ate_paper_cm`` unless ``--ate`` says otherwise)
 
 TABLE: main, tum, across_models, ablation, ate_per_scene, render_per_scene, ablation_per_scene, mlp, dataset,
 stressors, stressors_per_scene, synthetic_ablation, synthetic_ablation_per_scene, gt_mapping, all (every table),
@@ -26,7 +27,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--sweep", default=None, help="only seed runs tagged rawslam.sweep = NAME (default: every one)")
     p.add_argument("--out", default=str(DEFAULT_OUT), help=f"output folder (default {DEFAULT_OUT}/)")
     p.add_argument("--format", default=",".join(FORMATS), help="comma-separated subset of tex,md,csv")
-    p.add_argument("--ate", default="ate_rmse_cm", choices=ATE_METRICS, help="which ATE the ATE columns show")
+    p.add_argument("--ate", default=None, choices=ATE_METRICS,
+                   help="which ATE the ATE columns show (default ate_rmse_cm; with --compare-published "
+                        "ate_paper_cm, each backbone's own upstream protocol)")
     p.add_argument("--compare-published", action="store_true",
                    help="add the paper's values, deltas and Kendall tau of the row order per metric")
     p.add_argument("--diagnose-experiment", default="rawslam-diagnose",
@@ -42,6 +45,8 @@ def main(argv: list[str] | None = None) -> int:
 
     args = parser().parse_args(argv)
     formats = [f.strip() for f in args.format.split(",") if f.strip()]
+    if args.ate is None:  # like with like against published numbers: the backbone's own protocol
+        args.ate = "ate_paper_cm" if args.compare_published else "ate_rmse_cm"
     try:
         if args.table == "synthetic_study":
             from rawslam_exp.report.study import build_synthetic_study

@@ -34,7 +34,10 @@ def build_table(name: str, runs: pd.DataFrame, *, ate: str = "ate_rmse_cm", comp
         res.published = None
         if compare:
             res.notes.append(f"the paper's values are for {spec.dataset} scenes: not compared")
-    if compare and ate != "ate_rmse_cm" and res.published is not None:
+    if compare and ate == "ate_paper_cm" and res.published is not None:
+        res.notes.append("ATE columns show ate_paper_cm (each backbone's own upstream protocol, as the paper keeps "
+                         "the tested baselines' alignment), compared with the paper's ATE")
+    elif compare and ate != "ate_rmse_cm" and res.published is not None:
         res.notes.append(f"paper columns for {ate} show the paper's ATE RMSE (the only ATE it reports)")
     if compare:
         if res.published is None and spec.published is not None and not spec.published.is_file():

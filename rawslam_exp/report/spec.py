@@ -19,7 +19,8 @@ PAPER_TABLES = ("main", "tum", "across_models", "ablation", "ate_per_scene", "re
 STUDY_TABLES = ("stressors", "stressors_per_scene", "synthetic_ablation", "synthetic_ablation_per_scene",
                 "gt_mapping")
 TABLES = PAPER_TABLES + STUDY_TABLES
-ATE_METRICS = ("ate_rmse_cm", "ate_rmse_kf_cm", "ate_mean_cm")
+# ate_paper_cm: each backbone's own upstream protocol (eval/trajectory.py::ate_paper), what --compare-published uses
+ATE_METRICS = ("ate_rmse_cm", "ate_rmse_kf_cm", "ate_mean_cm", "ate_paper_cm")
 PALETTES = {  # rank 1, 2, 3 cell colours (paper, Experiments: HDR greens, LDR reds)
     "hdr": ("99E4B0", "d8fcdb", "fffbda"),
     "ldr": ("FF9999", "FCDFD8", "fffbda"),

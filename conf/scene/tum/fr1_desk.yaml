@@ -7,3 +7,4 @@ name: fr1_desk
 root: ${oc.env:RAWSLAM_TUM,data/tum}
 folder: rgbd_dataset_freiburg1_desk
 camera: fr1
+fail_ate_m: 2.5  # paper: a run whose ATE exceeds 2.5 m has lost the scene (TUM reported without failures)
