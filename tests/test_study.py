@@ -174,3 +174,58 @@ def test_a_cell_keeps_the_latest_run_of_each_scene_and_seed():
     assert sorted(e.runs["run_id"]) == ["new", "s1"]
     assert e.summary["ate_rmse_cm"] == pytest.approx(5.2)
     assert any("older run" in n for n in res.notes)
+
+
+# --- issue 15 item 10 / issue 16 item 3: presets as the unit, seeds nested; tau with p over complete rows ------
+
+def test_nested_bootstrap_resamples_presets_and_weighs_each_preset_once():
+    from rawslam_exp.report.study import nested_bootstrap, preset_mean
+
+    # nine seeds say -1 on one preset, one seed says +1 on another: two presets, not ten independent runs
+    by_scene = {"dark_candles": np.full(9, -1.0), "high_contrast": np.array([1.0])}
+    assert preset_mean(by_scene) == pytest.approx(0.0)
+    lo, hi = nested_bootstrap(by_scene)
+    assert lo == pytest.approx(-1.0) and hi == pytest.approx(1.0)  # (A, A), (A, B), (B, B) → −1, 0, +1
+    flat = np.concatenate(list(by_scene.values()))
+    assert flat.mean() == pytest.approx(-0.8)  # what pooling the runs would have claimed
+    # seed noise inside a preset widens the interval too (the second stage)
+    lo1, hi1 = nested_bootstrap({"a": np.array([-1.0, -1.0, -1.0])})
+    lo2, hi2 = nested_bootstrap({"a": np.array([-2.0, -1.0, 0.0])})
+    assert lo1 == hi1 == -1.0 and lo2 < -1.0 < hi2
+
+
+def test_comparison_says_presets_seeds_and_runs_without_a_partner():
+    recs = [run("vanilla_hdr", s, seed, 6.0 + seed) for s in HARD for seed in range(3)]
+    recs += [run("ours_hdr", s, seed, 5.0 + seed) for s in HARD for seed in range(3) if (s, seed) != (HARD[0], 2)]
+    recs += [run("ours_hdr", HARD[0], 2, 1.0, status="failed")]
+    res = build_table("synthetic_ablation", pd.DataFrame(recs))
+    c = compare(res, "r8_full", "r1_base", "ate_rmse_cm", HARD, block="HDR")
+    assert (c.n_presets, c.n_seeds, c.n_pairs, c.n_unpaired) == (3, 3, 8, 1)
+    assert c.diff == pytest.approx(-1.0) and c.verdict == "better"
+    lines = findings({"synthetic_ablation": res}, pd.DataFrame())
+    line = next(s for s in lines if s.startswith("ours_hdr − vanilla_hdr"))
+    assert "3 presets × 3 seeds (8 paired runs, 1 run(s) without a partner left out)" in line
+    one = compare(res, "r8_full", "r1_base", "ate_rmse_cm", [HARD[1]], block="HDR")
+    assert one.n_presets == 1 and "seeds only" in one.verdict
+
+
+def test_kendall_tau_has_its_p_value_and_uses_only_rows_complete_on_every_preset():
+    from scipy.stats import kendalltau
+
+    from rawslam_exp.report.published import paper_value
+    from rawslam_exp.report.study import kendall_complete
+
+    ate = {"vanilla_hdr": 6.0, "hdr_module": 5.0, "ours_hdr": 4.0}
+    recs = [run(m, s, 0, v + HARD.index(s)) for m, v in ate.items() for s in HARD]
+    res = build_table("synthetic_ablation", pd.DataFrame(recs))
+    k = kendall_complete(res, HARD).set_index(["block", "metric"]).loc[("HDR", "ate_rmse_cm")]
+    hdr = [e for e in res.entries if e.block.name == "HDR"]
+    want = kendalltau([e.summary["ate_rmse_cm"] for e in hdr], [paper_value(res.published, e, "ate_rmse_cm")
+                                                                for e in hdr])
+    assert k["n_rows"] == 3 and k["n_presets"] == 3 and k["rows_left_out"] == ""
+    assert k["kendall_tau"] == pytest.approx(want.statistic) and k["p_value"] == pytest.approx(want.pvalue)
+    # hdr_module misses a preset: its mean is over other scenes, so it leaves the ordering
+    partial = [r for r in recs if not (r["method"] == "hdr_module" and r["scene"] == HARD[2])]
+    res = build_table("synthetic_ablation", pd.DataFrame(partial))
+    k = kendall_complete(res, HARD).set_index(["block", "metric"]).loc[("HDR", "ate_rmse_cm")]
+    assert k["n_rows"] == 2 and k["rows_left_out"] == "r2_log" and np.isfinite(k["p_value"])

@@ -6,9 +6,18 @@ with GT poses (``gt_mapping``), the tracking-basin curves (diagnostic runs of ``
 findings: run-paired bootstrap intervals against ``vanilla_hdr`` and Kendall's tau of the ablation ordering
 against the paper's. A section with no runs says which command fills it; the study never invents a value.
 
-Pairing. Synthetic presets are few (four), so an interval resampling scenes alone says little. The intervals
-here pair runs: (preset, seed) of a row against the same (preset, seed) of the reference row; the seeds of a
-synthetic run share the scene and vary only the engine's randomness.
+Pairing and intervals (issue 15 item 10, issue 16 item 3). A row is paired with the reference row cell by cell:
+(preset, seed) against the same (preset, seed). The seeds of one synthetic preset share its scene and vary only
+the engine's randomness, so they are not independent units: the interval is a *nested* (two-stage) bootstrap
+that resamples presets with replacement and, inside each drawn preset, its paired seeds
+(:func:`nested_bootstrap`); the difference is the mean over presets of each preset's mean over seeds (every
+preset weighs the same). Each comparison states how many presets and seeds it rests on, and how many cells had
+a run on one side only (failed, missing or non-finite on the other): those are counted and reported, never
+dropped silently. With one preset the interval reflects the seeds alone, and the verdict says so.
+
+Kendall's τ of the ablation ordering against the paper's is computed with its p-value (``scipy.stats.kendalltau``)
+and only over the rows that completed every preset in question (:func:`kendall_complete`): a row missing a preset
+has a mean over other scenes and is not comparable.
 """
 from __future__ import annotations
 
@@ -18,11 +27,13 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from rawslam_exp.report.aggregate import Entry, TableResult
+from rawslam_exp.report.aggregate import OK, Entry, TableResult
 from rawslam_exp.report.build import DEFAULT_EXPERIMENT, DEFAULT_URI, build_table, write_table
 from rawslam_exp.report.load import ReportError, client_for, load_seed_runs
-from rawslam_exp.report.published import kendall_frame
-from rawslam_exp.report.stats import paired_bootstrap
+from rawslam_exp.report.published import paper_value
+
+N_BOOT = 2000
+CI = 0.95
 
 HARD_PRESETS = ("sunlit_window", "dark_candles", "high_contrast")
 STUDY_TABLES = ("synthetic_ablation", "synthetic_ablation_per_scene", "stressors", "stressors_per_scene", "gt_mapping")
@@ -41,7 +52,8 @@ CALIB_STANDARD_CM = 2.0  # ... while every configuration stays below this on sta
 
 @dataclass
 class Comparison:
-    """A row against the reference row on one metric, paired by (preset, seed)."""
+    """A row against the reference row on one metric, paired by (preset, seed); interval by presets, seeds
+    nested (module docstring)."""
 
     table: str
     block: str
@@ -49,11 +61,14 @@ class Comparison:
     reference: str
     metric: str
     scenes: str
-    n_pairs: int
-    diff: float
+    n_pairs: int  # paired (preset, seed) cells
+    diff: float  # mean over presets of the per-preset mean difference
     ci_low: float
     ci_high: float
     better: str
+    n_presets: int = 0  # presets with at least one paired cell
+    n_seeds: int = 0  # distinct seeds among the paired cells
+    n_unpaired: int = 0  # cells with a run on one side only (failed / missing / non-finite on the other)
 
     @property
     def verdict(self) -> str:
@@ -61,21 +76,86 @@ class Comparison:
             return "too few paired runs"
         lower_better = self.better == "lower"
         if self.ci_high < 0:
-            return "better" if lower_better else "worse"
-        if self.ci_low > 0:
-            return "worse" if lower_better else "better"
-        return "interval includes 0"
+            v = "better" if lower_better else "worse"
+        elif self.ci_low > 0:
+            v = "worse" if lower_better else "better"
+        else:
+            v = "interval includes 0"
+        return v + (" (one preset: the interval reflects its seeds only)" if self.n_presets == 1 else "")
+
+
+@dataclass
+class PairedCells:
+    """The paired differences of two rows, grouped by preset, and the cells that had only one side."""
+
+    by_scene: dict[str, np.ndarray]  # preset → differences over its paired seeds
+    seeds: set
+    unpaired: list[tuple[str, str]]  # (preset, seed) with a run on one side only
+
+    @property
+    def flat(self) -> np.ndarray:
+        return np.concatenate(list(self.by_scene.values())) if self.by_scene else np.array([], dtype=float)
+
+
+def _cells(e: Entry) -> set[tuple[str, str]]:
+    """Every (scene, seed) the row has a run for, whatever its status."""
+    if e.runs is None or e.runs.empty:
+        return set()
+    return {(str(a), str(b)) for a, b in zip(e.runs["scene"], e.runs["seed"])}
+
+
+def paired_cells(e: Entry, ref: Entry, metric: str, scenes: list[str] | None = None) -> PairedCells:
+    """Differences ``e − ref`` of ``metric`` over the (scene, seed) cells both completed (ok runs, finite
+    values), grouped by scene; cells where only one of the two has a usable value are listed in ``unpaired``."""
+    a, b = e.seed_table(metric), ref.seed_table(metric)
+    keep = (lambda s: scenes is None or s in scenes)  # noqa: E731
+    by_scene: dict[str, np.ndarray] = {}
+    seeds: set = set()
+    paired: set[tuple[str, str]] = set()
+    if not a.empty and not b.empty:
+        for s in a.index:
+            if s not in b.index or not keep(s):
+                continue
+            vals = []
+            for c in a.columns:
+                if c in b.columns:
+                    d = float(a.at[s, c]) - float(b.at[s, c])
+                    if np.isfinite(d):
+                        vals.append(d)
+                        seeds.add(str(c))
+                        paired.add((str(s), str(c)))
+            if vals:
+                by_scene[str(s)] = np.asarray(vals, dtype=float)
+    either = {c for c in _cells(e) | _cells(ref) if keep(c[0])}
+    return PairedCells(by_scene=by_scene, seeds=seeds, unpaired=sorted(either - paired))
 
 
 def run_pairs(e: Entry, ref: Entry, metric: str, scenes: list[str] | None = None) -> np.ndarray:
     """Differences ``e - ref`` of ``metric`` over the (scene, seed) cells both completed (ok runs)."""
-    a, b = e.seed_table(metric), ref.seed_table(metric)
-    if a.empty or b.empty:
-        return np.array([], dtype=float)
-    rows = [s for s in a.index if s in b.index and (scenes is None or s in scenes)]
-    cols = [c for c in a.columns if c in b.columns]
-    d = (a.loc[rows, cols] - b.loc[rows, cols]).to_numpy(dtype=float).ravel()
-    return d[np.isfinite(d)]
+    return paired_cells(e, ref, metric, scenes).flat
+
+
+def preset_mean(by_scene: dict[str, np.ndarray]) -> float:
+    """The mean over presets of each preset's mean difference (each preset weighs the same)."""
+    return float(np.mean([v.mean() for v in by_scene.values()])) if by_scene else float("nan")
+
+
+def nested_bootstrap(by_scene: dict[str, np.ndarray], *, n_boot: int = N_BOOT, ci: float = CI,
+                     seed: int = 0) -> tuple[float, float]:
+    """Percentile interval of :func:`preset_mean` by a two-stage bootstrap: presets drawn with replacement, then
+    each drawn preset's seeds drawn with replacement (seeds are nested in their preset's scene). NaN without
+    data."""
+    groups = [np.asarray(v, dtype=float) for v in by_scene.values() if len(v)]
+    if not groups:
+        return float("nan"), float("nan")
+    rng = np.random.default_rng(seed)
+    k = len(groups)
+    means = np.empty(n_boot)
+    picks = rng.integers(0, k, size=(n_boot, k))
+    for i in range(n_boot):
+        means[i] = np.mean([rng.choice(groups[j], size=groups[j].size, replace=True).mean() for j in picks[i]])
+    lo, hi = np.quantile(means, [(1 - ci) / 2, 1 - (1 - ci) / 2])
+    return float(lo), float(hi)
 
 
 def compare(res: TableResult, row: str, reference: str, metric: str, scenes: list[str] | None = None,
@@ -88,12 +168,49 @@ def compare(res: TableResult, row: str, reference: str, metric: str, scenes: lis
         r = next((x for x in res.entries if x.row.key == reference and x.block.name == b.name), None)
         if e is None or r is None or metric not in e.columns or metric not in r.columns:
             continue
-        d = run_pairs(e, r, metric, scenes)
-        lo, hi = paired_bootstrap(d) if d.size >= 2 else (float("nan"), float("nan"))
+        cells = paired_cells(e, r, metric, scenes)
+        n = int(cells.flat.size)
+        lo, hi = nested_bootstrap(cells.by_scene) if n >= 2 else (float("nan"), float("nan"))
         return Comparison(res.spec.name, b.name, row, reference, metric,
-                          "+".join(scenes) if scenes else "all", int(d.size),
-                          float(d.mean()) if d.size else float("nan"), lo, hi, res.metrics[metric].better)
+                          "+".join(scenes) if scenes else "all", n, preset_mean(cells.by_scene), lo, hi,
+                          res.metrics[metric].better, n_presets=len(cells.by_scene), n_seeds=len(cells.seeds),
+                          n_unpaired=len(cells.unpaired))
     return None
+
+
+def kendall_complete(res: TableResult, scenes: list[str] | None = None) -> pd.DataFrame:
+    """Kendall's τ-b (and its p-value, ``scipy.stats.kendalltau``) between our ordering of the rows and the
+    paper's, per block and metric, over the rows that completed every one of ``scenes`` (default: every preset
+    of the table) — a row's value is then its mean over exactly those presets. Rows left out are listed."""
+    from scipy.stats import kendalltau
+
+    scenes = list(scenes) if scenes is not None else list(res.scenes)
+    out = []
+    for block in res.spec.blocks:
+        members = [e for e in res.entries if e.block.name == block.name]
+        for m in block.columns:
+            used, left = [], []
+            for e in members:
+                if m not in e.columns:
+                    continue
+                ps = e.per_scene
+                complete = bool(scenes) and all(s in ps.index and ps.at[s, "state"] == OK
+                                                and np.isfinite(ps.at[s, m]) for s in scenes)
+                p = paper_value(res.published, e, m)
+                if complete and np.isfinite(p):
+                    used.append((e.row.key, float(np.mean([ps.at[s, m] for s in scenes])), p))
+                else:
+                    left.append(e.row.key)
+            tau = pval = float("nan")
+            if len(used) >= 2:
+                with np.errstate(invalid="ignore", divide="ignore"):
+                    r = kendalltau([u[1] for u in used], [u[2] for u in used])
+                tau, pval = float(r.statistic), float(r.pvalue)
+            out.append({"block": block.name, "metric": m, "n_rows": len(used), "n_presets": len(scenes),
+                        "presets": "+".join(scenes), "kendall_tau": tau, "p_value": pval,
+                        "rows": " ".join(u[0] for u in used), "rows_left_out": " ".join(left)})
+    return pd.DataFrame.from_records(out, columns=["block", "metric", "n_rows", "n_presets", "presets", "kendall_tau",
+                                                   "p_value", "rows", "rows_left_out"])
 
 
 def all_comparisons(res: TableResult, scenes: list[str] | None = None) -> list[Comparison]:
@@ -141,11 +258,13 @@ def _fmt(v: float, digits: int = 2) -> str:
 
 
 def comparisons_markdown(comps: list[Comparison]) -> str:
-    lines = ["| table | block | row | metric | presets | pairs | Δ vs reference | 95 % interval | verdict |",
-             "|:---|:---|:---|:---|:---|---:|---:|:---|:---|"]
+    lines = ["| table | block | row | metric | presets | n presets | n seeds | pairs | one side only | "
+             "Δ vs reference | 95 % interval | verdict |",
+             "|:---|:---|:---|:---|:---|---:|---:|---:|---:|---:|:---|:---|"]
     for c in comps:
         lines.append(f"| {c.table} | {c.block or '–'} | {c.row} − {c.reference} | {c.metric} | {c.scenes} | "
-                     f"{c.n_pairs} | {_fmt(c.diff)} | [{_fmt(c.ci_low)}, {_fmt(c.ci_high)}] | {c.verdict} |")
+                     f"{c.n_presets} | {c.n_seeds} | {c.n_pairs} | {c.n_unpaired} | {_fmt(c.diff)} | "
+                     f"[{_fmt(c.ci_low)}, {_fmt(c.ci_high)}] | {c.verdict} |")
     return "\n".join(lines)
 
 
@@ -213,6 +332,13 @@ def calibration(res: TableResult | None) -> list[str]:
     return out
 
 
+def _basis(c: Comparison) -> str:
+    """What a comparison rests on: presets, seeds, paired runs, and the cells with one side only."""
+    one_side = f", {c.n_unpaired} run(s) without a partner left out" if c.n_unpaired else ""
+    return (f"{c.n_presets} preset{'s' if c.n_presets != 1 else ''} × {c.n_seeds} seed"
+            f"{'s' if c.n_seeds != 1 else ''} ({c.n_pairs} paired runs{one_side})")
+
+
 def findings(tables: dict[str, TableResult], basin: pd.DataFrame) -> list[str]:
     """The questions of issue 9, answered from the records (or said to be unanswered)."""
     out = []
@@ -221,8 +347,8 @@ def findings(tables: dict[str, TableResult], basin: pd.DataFrame) -> list[str]:
     hard = [s for s in HARD_PRESETS if abl is not None and s in abl.scenes]
     c = compare(abl, "r8_full", "r1_base", "ate_rmse_cm", hard, block="HDR") if abl and hard else None
     if c is not None and c.n_pairs:
-        out.append(f"ours_hdr − vanilla_hdr ATE on the hard presets ({c.scenes}): {_fmt(c.diff)} cm over "
-                   f"{c.n_pairs} paired runs, 95 % interval [{_fmt(c.ci_low)}, {_fmt(c.ci_high)}]: {c.verdict}.")
+        out.append(f"ours_hdr − vanilla_hdr ATE on the hard presets ({c.scenes}): {_fmt(c.diff)} cm, "
+                   f"{_basis(c)}, 95 % interval [{_fmt(c.ci_low)}, {_fmt(c.ci_high)}]: {c.verdict}.")
     else:
         out.append("ours_hdr vs vanilla_hdr ATE on the hard presets: no paired runs "
                    f"(`{FILL['synthetic_ablation']}`).")
@@ -230,15 +356,17 @@ def findings(tables: dict[str, TableResult], basin: pd.DataFrame) -> list[str]:
                                 ("GT poses", tables.get("gt_mapping"), "hdr_module", "vanilla_hdr")):
         c = compare(res, row, ref, "psnr_mu") if res is not None else None
         if c is not None and c.n_pairs:
-            out.append(f"log − linear PSNR-µ ({name}, {res.spec.name}): {_fmt(c.diff)} dB over {c.n_pairs} paired "
-                       f"runs, [{_fmt(c.ci_low)}, {_fmt(c.ci_high)}]: {c.verdict}.")
+            out.append(f"log − linear PSNR-µ ({name}, {res.spec.name}): {_fmt(c.diff)} dB, {_basis(c)}, "
+                       f"[{_fmt(c.ci_low)}, {_fmt(c.ci_high)}]: {c.verdict}.")
         else:
             out.append(f"log vs linear PSNR-µ ({name}): no paired runs.")
-    if abl is not None and abl.kendall is not None and len(abl.kendall):
+    if abl is not None and abl.kendall is not None and len(abl.kendall) and "p_value" in abl.kendall:
         for _, k in abl.kendall.iterrows():
             if k["metric"] == "ate_rmse_cm" and k["n_rows"] >= 3:  # over 2 rows tau is ±1 by construction
+                left = f"; left out (a preset not completed): {k['rows_left_out']}" if k["rows_left_out"] else ""
                 out.append(f"Kendall τ of the {k['block']} ablation ordering by ATE against the paper's: "
-                           f"{k['kendall_tau']:.2f} over {int(k['n_rows'])} rows.")
+                           f"{k['kendall_tau']:.2f} (p = {k['p_value']:.2g}) over {int(k['n_rows'])} rows that "
+                           f"completed all {int(k['n_presets'])} presets ({k['presets']}){left}.")
     if len(basin):
         widths = basin.groupby(["scene", "setting"])["basin_width_cm"].first()
         out.append("basin widths (cm): " + "; ".join(f"{s} {st}: {w:g}" for (s, st), w in widths.items()) + ".")
@@ -288,13 +416,18 @@ def build_synthetic_study(*, uri: str = DEFAULT_URI, experiment: str = DEFAULT_E
                                                                                   float_format="%.10g")
         written.append(p)
     if "synthetic_ablation" in tables:
-        tables["synthetic_ablation"].kendall = kendall_frame(tables["synthetic_ablation"])
+        abl = tables["synthetic_ablation"]
+        hard = [x for x in HARD_PRESETS if x in abl.scenes]
+        # the ordering over the rows that completed every hard preset (the ablation's presets; issue 16)
+        abl.kendall = kendall_complete(abl, hard or None)
         p = out / "kendall.csv"
         tables["synthetic_ablation"].kendall.to_csv(p, index=False, float_format="%.10g")
         written.append(p)
     doc = ["# Synthetic study", "",
            f"From experiment `{experiment}` (seed runs) and `{diagnose_experiment}` (basin diagnostics) at `{uri}`.",
-           "Intervals: paired bootstrap (95 %) over (preset, seed) runs against the table's reference row.", "",
+           "Intervals: 95 % nested bootstrap against the table's reference row, paired by (preset, seed): presets "
+           "resampled as the unit, seeds within each preset; each comparison gives its presets, seeds and the runs "
+           "without a partner. Kendall τ with its p-value, over the rows that completed every preset.", "",
            "## Findings", ""] + [f"- {f}" for f in findings(tables, basin)] + [""]
     titles = {"synthetic_ablation": "Ablation on the four presets", "synthetic_ablation_per_scene": "Ablation per preset",
               "stressors": "Stressor sweep", "stressors_per_scene": "Stressor sweep per preset",
