@@ -6,6 +6,10 @@ TABLE: main, tum, across_models, ablation, ate_per_scene, render_per_scene, abla
 stressors, stressors_per_scene, synthetic_ablation, synthetic_ablation_per_scene, gt_mapping, all (every table),
 figures (trajectory overlays, exposure-sweep grid, LDR/HDR histograms as PNG), synthetic_study (issue 9: the
 synthetic tables, basin curves, paired intervals against vanilla_hdr and Kendall tau in one folder).
+``--runs FILE`` builds any of them from a ``report export`` CSV instead of MLflow.
+
+``python -m rawslam_exp.report export --experiment NAME [--experiment NAME …] --out FILE [--tracking-uri URI]``
+writes that CSV (``report/export.py``).
 """
 from __future__ import annotations
 
@@ -23,7 +27,10 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("table", choices=[*TABLES, "all", "figures", "synthetic_study"], metavar="TABLE",
                    help=f"one of {', '.join(TABLES)}, all, figures, synthetic_study")
     p.add_argument("--tracking-uri", default=DEFAULT_URI, help=f"MLflow tracking URI (default {DEFAULT_URI})")
-    p.add_argument("--experiment", default=DEFAULT_EXPERIMENT, help=f"experiment name (default {DEFAULT_EXPERIMENT})")
+    p.add_argument("--runs", default=None, metavar="FILE",
+                   help="read the runs from a `report export` CSV instead of --tracking-uri")
+    p.add_argument("--experiment", default=None,
+                   help=f"experiment name (default {DEFAULT_EXPERIMENT}; with --runs: every experiment in the file)")
     p.add_argument("--sweep", default=None, help="only seed runs tagged rawslam.sweep = NAME (default: every one)")
     p.add_argument("--out", default=str(DEFAULT_OUT), help=f"output folder (default {DEFAULT_OUT}/)")
     p.add_argument("--format", default=",".join(FORMATS), help="comma-separated subset of tex,md,csv")
@@ -32,8 +39,9 @@ def parser() -> argparse.ArgumentParser:
                         "ate_paper_cm, each backbone's own upstream protocol)")
     p.add_argument("--compare-published", action="store_true",
                    help="add the paper's values, deltas and Kendall tau of the row order per metric")
-    p.add_argument("--diagnose-experiment", default="rawslam-diagnose",
-                   help="synthetic_study: the experiment of the `diagnose basin` runs (default rawslam-diagnose)")
+    p.add_argument("--diagnose-experiment", default=None,
+                   help="synthetic_study: the experiment of the `diagnose basin` runs (default rawslam-diagnose; "
+                        "with --runs: every experiment in the file)")
     p.add_argument("--data-root", default=None,
                    help="scene folders for `dataset` and the histograms of `figures` (default $RAWSLAM_DATA or "
                         "data/rawslam)")
@@ -43,7 +51,15 @@ def parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     from rawslam_exp.console import console
 
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["export"]:
+        from rawslam_exp.report.export import main as export_main
+
+        return export_main(argv[1:])
     args = parser().parse_args(argv)
+    if args.runs is None:  # MLflow's defaults; a runs file takes every experiment it holds unless told
+        args.experiment = args.experiment or DEFAULT_EXPERIMENT
+        args.diagnose_experiment = args.diagnose_experiment or "rawslam-diagnose"
     formats = [f.strip() for f in args.format.split(",") if f.strip()]
     if args.ate is None:  # like with like against published numbers: the backbone's own protocol
         args.ate = "ate_paper_cm" if args.compare_published else "ate_rmse_cm"
@@ -53,7 +69,10 @@ def main(argv: list[str] | None = None) -> int:
 
             written = {"synthetic_study": build_synthetic_study(
                 uri=args.tracking_uri, experiment=args.experiment, diagnose_experiment=args.diagnose_experiment,
-                out=args.out, formats=formats)}
+                out=args.out, formats=formats, runs_file=args.runs)}
+        elif args.table == "figures" and args.runs is not None:
+            raise ReportError("figures read each run's artifacts (trajectories, renders) from MLflow; --runs "
+                              "holds params and metrics only: use --tracking-uri")
         elif args.table == "figures":
             from rawslam_exp.report.figures import build_figures
 
@@ -62,7 +81,7 @@ def main(argv: list[str] | None = None) -> int:
         else:
             written = run_tables([args.table], uri=args.tracking_uri, experiment=args.experiment, sweep=args.sweep,
                                  out=args.out, formats=formats, ate=args.ate, compare=args.compare_published,
-                                 data_root=args.data_root)
+                                 data_root=args.data_root, runs_file=args.runs)
     except (ReportError, SpecError) as exc:
         print(f"report {args.table}: {exc}", file=sys.stderr)  # plain: one unwrapped line
         return 2

@@ -78,8 +78,9 @@ def write_table(res: TableResult, out_dir: Path | str, formats: Iterable[str] = 
 def run_tables(tables: list[str], *, uri: str = DEFAULT_URI, experiment: str = DEFAULT_EXPERIMENT,
                sweep: str | None = None, out: Path | str = DEFAULT_OUT, formats: Iterable[str] = FORMATS,
                ate: str = "ate_rmse_cm", compare: bool = False, data_root: Path | str | None = None,
-               reports_dir: Path | str = REPORTS_DIR) -> dict[str, list[Path]]:
-    """Build ``tables`` (names; ``all`` expands) reading the store once; returns the files written per table."""
+               reports_dir: Path | str = REPORTS_DIR, runs_file: Path | str | None = None) -> dict[str, list[Path]]:
+    """Build ``tables`` (names; ``all`` expands) reading the store once; returns the files written per table.
+    ``runs_file``: read the runs from a ``report export`` CSV instead of MLflow at ``uri``."""
     if "all" in tables:
         tables = list(TABLES)
     unknown = [t for t in tables if t not in TABLES]
@@ -95,14 +96,15 @@ def run_tables(tables: list[str], *, uri: str = DEFAULT_URI, experiment: str = D
             written[t] = build_dataset_table(data_root, out, formats, compare=compare, reports_dir=reports_dir)
             continue
         if runs is None:
-            runs = load_seed_runs(uri, experiment, sweep)
+            runs = load_seed_runs(uri, experiment, sweep, runs_file=runs_file)
         try:
             res = build_table(t, runs, ate=ate, compare=compare, reports_dir=reports_dir, experiment=experiment,
                               sweep=sweep)
         except ReportError:
             raise
         except Exception as exc:  # name the table and the store in whatever went wrong
-            raise ReportError(f"table {t!r} from experiment {experiment!r} at {uri}: {type(exc).__name__}: {exc}") from exc
+            raise ReportError(f"table {t!r} from experiment {experiment!r} at {runs_file or uri}: "
+                              f"{type(exc).__name__}: {exc}") from exc
         written[t] = write_table(res, out, formats, compare)
     return written
 

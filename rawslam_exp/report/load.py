@@ -1,4 +1,5 @@
-"""MLflow → pandas: the seed runs of one experiment, in the MLflow record contract's form (DESIGN.md).
+"""MLflow → pandas: the seed runs of one experiment, in the MLflow record contract's form (DESIGN.md); or the same
+runs from a ``report export`` CSV (``runs_file``, :func:`read_runs_file`), so every table rebuilds from a file.
 
 Only ``MlflowClient(tracking_uri)`` with an explicit URI (never the global tracking state). A seed run counts
 when ``tags.rawslam.role = 'seed'``, it is not RUNNING (interrupted while being logged; a KILLED seed counts
@@ -56,12 +57,17 @@ def _norm(value: str | None) -> str | None:
     return v.lower() if v.lower() in ("true", "false") else v
 
 
-def load_seed_runs(uri: str, experiment: str, sweep: str | None = None) -> pd.DataFrame:
+def load_seed_runs(uri: str, experiment: str | None, sweep: str | None = None, *,
+                   runs_file: str | Path | None = None) -> pd.DataFrame:
     """One row per seed run: ``run_id, status, sweep, failure_reason, artifact_uri, <params>, <metrics>``.
 
     ``status`` is the ``rawslam.status`` tag (``ok`` | ``failed``). Duplicate records of one (config_hash, seed)
     keep the latest. Empty frame (with the param columns) when the experiment has no seed runs.
+    ``runs_file``: read the runs from a ``report export`` CSV (:func:`read_runs_file`) instead of MLflow at
+    ``uri``; ``experiment`` None then takes every experiment in the file. Both sources give the same frame.
     """
+    if runs_file is not None:
+        return _seed_frame(_file_runs(runs_file, experiment, sweep))
     client = client_for(uri)
     exp_id = experiment_id(client, uri, experiment)
     filt = SEED_FILTER
@@ -74,18 +80,23 @@ def load_seed_runs(uri: str, experiment: str, sweep: str | None = None) -> pd.Da
         token = page.token
         if not token:
             break
+    return _seed_frame((r.info.run_id, r.info.start_time, r.info.artifact_uri, r.data.tags, r.data.params,
+                        r.data.metrics) for r in runs)
+
+
+def _seed_frame(runs) -> pd.DataFrame:
+    """(run_id, start_time, artifact_uri, tags, params, metrics) of seed runs → the frame of ``load_seed_runs``."""
     records = []
-    for run in runs:
-        tags = run.data.tags
+    for run_id, start_time, artifact_uri, tags, params, metrics in runs:
         if tags.get("rawslam.superseded_by"):
             continue
-        rec = {"run_id": run.info.run_id, "start_time": run.info.start_time or 0,
-               "artifact_uri": run.info.artifact_uri, "sweep": tags.get("rawslam.sweep"),
+        rec = {"run_id": run_id, "start_time": start_time or 0,
+               "artifact_uri": artifact_uri, "sweep": tags.get("rawslam.sweep"),
                "status": (tags.get("rawslam.status") or "failed").lower(),
                "failure_reason": tags.get("rawslam.failure_reason")}
-        for k, v in run.data.params.items():
+        for k, v in params.items():
             rec[k] = _norm(v)
-        for k, v in run.data.metrics.items():
+        for k, v in metrics.items():
             if not k.startswith(("frame/", "system/")):
                 rec[k] = float(v)
         records.append(rec)
@@ -99,6 +110,69 @@ def load_seed_runs(uri: str, experiment: str, sweep: str | None = None) -> pd.Da
         # short scene names (contract); tolerate "rawslam/bottles" from outside scripts
         df["scene"] = df["scene"].astype(str).str.split("/").str[-1]
     return df.reset_index(drop=True)
+
+
+# --- runs kept as data: a ``report export`` CSV in MLflow's search_runs layout ---------------------------------
+#: Columns every export has besides ``params.*``, ``metrics.*``, ``tags.*`` and ``history.*``.
+RUNS_FILE_COLUMNS = ("run_id", "experiment_id", "experiment_name", "status", "start_time", "end_time",
+                     "artifact_uri")
+
+
+def read_runs_file(path: str | Path) -> pd.DataFrame:
+    """A ``python -m rawslam_exp.report export`` CSV, with params and tags as strings (exactly as MLflow keeps
+    them; an empty cell is an absent key), metrics as floats and ``start_time`` as integer milliseconds.
+    Raises ``ReportError`` naming the file for a missing file or a missing column."""
+    path = Path(path)
+    if not path.is_file():
+        raise ReportError(f"{path}: runs file not found (write one with `python -m rawslam_exp.report export`)")
+    try:
+        df = pd.read_csv(path, dtype=str, keep_default_na=False, na_values=[""])
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
+        raise ReportError(f"{path}: not a runs CSV ({exc})") from None
+    missing = [c for c in ("run_id", "status", "start_time") if c not in df.columns]
+    if missing:
+        raise ReportError(f"{path}: missing column(s) {', '.join(missing)} (expected MLflow's search_runs layout: "
+                          f"{', '.join(RUNS_FILE_COLUMNS)}, params.*, metrics.*, tags.*)")
+    for c in df.columns:
+        if c.startswith("metrics."):
+            df[c] = pd.to_numeric(df[c], errors="raise")
+    df["start_time"] = pd.to_numeric(df["start_time"]).fillna(0).astype("int64")
+    return df
+
+
+def _file_runs(path, experiment: str | None = None, sweep: str | None = None, *, role: str = "seed"):
+    """The rows of a runs file as (run_id, start_time, artifact_uri, tags, params, metrics), filtered as
+    ``SEED_FILTER`` filters MLflow (``role`` seed, not RUNNING) or, with ``role="basin"``, the basin records."""
+    df = read_runs_file(path)
+    if experiment is not None and "experiment_name" in df.columns:
+        df = df[df["experiment_name"] == experiment]
+    groups = {p: [c for c in df.columns if c.startswith(p)] for p in ("params.", "metrics.", "tags.", "history.")}
+    for _, row in df.iterrows():
+        tags = {c[len("tags."):]: row[c] for c in groups["tags."] if isinstance(row[c], str)}
+        if role == "seed" and (tags.get("rawslam.role") != "seed" or row["status"] == "RUNNING"):
+            continue
+        if role == "basin" and tags.get("rawslam.diagnostic") != "basin":
+            continue
+        if sweep and tags.get("rawslam.sweep") != sweep:
+            continue
+        params = {c[len("params."):]: row[c] for c in groups["params."] if isinstance(row[c], str)}
+        metrics = {c[len("metrics."):]: float(row[c]) for c in groups["metrics."] if pd.notna(row[c])}
+        if role == "basin":
+            import json
+
+            history = {c[len("history."):]: {int(k): float(v) for k, v in json.loads(row[c]).items()}
+                       for c in groups["history."] if isinstance(row[c], str)}
+            yield row["run_id"], int(row["start_time"]), tags, params, metrics, history
+        else:
+            artifact_uri = row.get("artifact_uri")
+            yield (row["run_id"], int(row["start_time"]), artifact_uri if isinstance(artifact_uri, str) else None,
+                   tags, params, metrics)
+
+
+def file_basin_runs(path: str | Path, experiment: str | None = None) -> list[tuple]:
+    """The ``diagnose basin`` records of a runs file, latest first: (run_id, start_time, tags, params, metrics,
+    history) with ``history[metric][step]`` the logged values (``history.<metric>`` columns)."""
+    return sorted(_file_runs(path, experiment, role="basin"), key=lambda r: r[1], reverse=True)
 
 
 def match_runs(df: pd.DataFrame, match: dict[str, str]) -> pd.DataFrame:

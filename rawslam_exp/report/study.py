@@ -226,30 +226,39 @@ def all_comparisons(res: TableResult, scenes: list[str] | None = None) -> list[C
     return out
 
 
-def basin_frame(uri: str, experiment: str) -> pd.DataFrame:
+def basin_frame(uri: str, experiment: str | None, runs_file: str | Path | None = None) -> pd.DataFrame:
     """The ``diagnose basin`` runs: one line per (scene, setting, offset) with the success rate and the mean
-    iterations; the latest run of a (scene, setting) wins. Empty when the experiment has none."""
+    iterations; the latest run of a (scene, setting) wins. Empty when the experiment has none. ``runs_file``:
+    read them from a ``report export`` CSV instead (``experiment`` None: every experiment in it)."""
     from rawslam_exp.diagnose.basin import setting_name
 
-    client = client_for(uri)
-    exp = client.get_experiment_by_name(experiment)
-    if exp is None:
-        return pd.DataFrame()
-    runs = client.search_runs([exp.experiment_id], "tags.`rawslam.diagnostic` = 'basin'", max_results=5000,
-                              order_by=["attributes.start_time DESC"])
+    if runs_file is not None:
+        from rawslam_exp.report.load import file_basin_runs
+
+        records = [(params, metrics, history.get("success_rate", {}), history.get("iters_mean", {}))
+                   for _, _, _, params, metrics, history in file_basin_runs(runs_file, experiment)]
+    else:
+        client = client_for(uri)
+        exp = client.get_experiment_by_name(experiment)
+        if exp is None:
+            return pd.DataFrame()
+        runs = client.search_runs([exp.experiment_id], "tags.`rawslam.diagnostic` = 'basin'", max_results=5000,
+                                  order_by=["attributes.start_time DESC"])
+        records = [(run.data.params, run.data.metrics,
+                    {m.step: m.value for m in client.get_metric_history(run.info.run_id, "success_rate")},
+                    {m.step: m.value for m in client.get_metric_history(run.info.run_id, "iters_mean")})
+                   for run in runs]
     seen, rows = set(), []
-    for run in runs:
-        p = run.data.params
+    for p, metrics, success, iters in records:
         setting = setting_name(p)
         key = (p.get("scene"), setting)
         if key in seen:
             continue
         seen.add(key)
-        iters = {m.step: m.value for m in client.get_metric_history(run.info.run_id, "iters_mean")}
-        for m in client.get_metric_history(run.info.run_id, "success_rate"):
-            rows.append({"scene": p.get("scene"), "setting": setting, "t_cm": m.step / 10.0,
-                         "success_rate": m.value, "iters": iters.get(m.step, np.nan),
-                         "basin_width_cm": run.data.metrics.get("basin_width_cm", np.nan)})
+        for step, value in sorted(success.items()):
+            rows.append({"scene": p.get("scene"), "setting": setting, "t_cm": step / 10.0,
+                         "success_rate": value, "iters": iters.get(step, np.nan),
+                         "basin_width_cm": metrics.get("basin_width_cm", np.nan)})
     return pd.DataFrame.from_records(rows)
 
 
@@ -375,14 +384,16 @@ def findings(tables: dict[str, TableResult], basin: pd.DataFrame) -> list[str]:
     return out
 
 
-def build_synthetic_study(*, uri: str = DEFAULT_URI, experiment: str = DEFAULT_EXPERIMENT,
-                          diagnose_experiment: str = DEFAULT_DIAGNOSE_EXPERIMENT, out: Path | str = "reports/out",
-                          formats=("tex", "md", "csv")) -> list[Path]:
+def build_synthetic_study(*, uri: str = DEFAULT_URI, experiment: str | None = DEFAULT_EXPERIMENT,
+                          diagnose_experiment: str | None = DEFAULT_DIAGNOSE_EXPERIMENT, out: Path | str = "reports/out",
+                          formats=("tex", "md", "csv"), runs_file: str | Path | None = None) -> list[Path]:
     """Write ``<out>/synthetic_study/``: each section's tables, ``comparisons.csv``, ``basin.csv``/``.png``,
-    ``kendall.csv`` and ``synthetic_study.md``. Raises ``ReportError`` only when no section has data."""
+    ``kendall.csv`` and ``synthetic_study.md``. Raises ``ReportError`` only when no section has data.
+    ``runs_file``: every run (seed runs and basin records) from a ``report export`` CSV instead of MLflow; an
+    experiment of None then means every experiment in the file."""
     out = Path(out) / "synthetic_study"
     out.mkdir(parents=True, exist_ok=True)
-    runs = load_seed_runs(uri, experiment)  # every sweep: the study spans four of them
+    runs = load_seed_runs(uri, experiment, runs_file=runs_file)  # every sweep: the study spans four of them
     written: list[Path] = []
     tables: dict[str, TableResult] = {}
     for t in STUDY_TABLES:
@@ -390,7 +401,7 @@ def build_synthetic_study(*, uri: str = DEFAULT_URI, experiment: str = DEFAULT_E
         if res.entries:
             tables[t] = res
             written += write_table(res, out, formats)
-    basin = basin_frame(uri, diagnose_experiment)
+    basin = basin_frame(uri, diagnose_experiment, runs_file)
     if len(basin):
         from rawslam_exp.diagnose.basin import plot_curves
 
@@ -402,7 +413,8 @@ def build_synthetic_study(*, uri: str = DEFAULT_URI, experiment: str = DEFAULT_E
         written.append(out / "basin.csv")
     if not tables and not len(basin):
         raise ReportError(f"synthetic_study: no study runs in experiment {experiment!r} and no basin runs in "
-                          f"{diagnose_experiment!r} at {uri}; run " + "; ".join(sorted(set(FILL.values()))))
+                          f"{diagnose_experiment!r} at {runs_file or uri}; run "
+                          + "; ".join(sorted(set(FILL.values()))))
     comps: list[Comparison] = []
     for t in ("synthetic_ablation", "gt_mapping", "stressors"):
         if t in tables:
@@ -424,7 +436,8 @@ def build_synthetic_study(*, uri: str = DEFAULT_URI, experiment: str = DEFAULT_E
         tables["synthetic_ablation"].kendall.to_csv(p, index=False, float_format="%.10g")
         written.append(p)
     doc = ["# Synthetic study", "",
-           f"From experiment `{experiment}` (seed runs) and `{diagnose_experiment}` (basin diagnostics) at `{uri}`.",
+           f"From experiment `{experiment or 'every experiment'}` (seed runs) and "
+           f"`{diagnose_experiment or 'every experiment'}` (basin diagnostics) in `{runs_file or uri}`.",
            "Intervals: 95 % nested bootstrap against the table's reference row, paired by (preset, seed): presets "
            "resampled as the unit, seeds within each preset; each comparison gives its presets, seeds and the runs "
            "without a partner. Kendall τ with its p-value, over the rows that completed every preset.", "",
