@@ -194,8 +194,14 @@ def test_determinism(small_scene, tmp_path):
 @pytest.mark.parametrize("preset", HARD)
 def test_hard_preset_dark_decile(preset, tmp_path):
     """Darkest 10 % of textured pixels by HDR luminance: ≤ 16 LDR codes, ≥ 4× as many HDR values, HDR texture
-    above the noise; textured radiance spans ≥ 1e4. Same DNGs for both streams: only the scene is hard."""
-    scene = generate_scene(preset, tmp_path / preset, seed=0, progress=False, **SPARSE, **GENTLE)
+    above the noise; textured radiance spans ≥ 1e4. Same DNGs for both streams: only the scene is hard.
+
+    Measured on the same-scaling LDR extraction, as the presets were calibrated: it describes the light. With the
+    paper's ISP extraction (auto-brightness; the default since issue 15) sunlit_window's decile spans 18 codes
+    on this sparse excerpt (15 with same scaling); the other two presets, whose emitters already clip more than
+    1 % of the frame, are unchanged (15 codes). Whether that preset needs recalibrating is the study's call."""
+    scene = generate_scene(preset, tmp_path / preset, seed=0, progress=False, ldr_extraction="same_scaling",
+                           **SPARSE, **GENTLE)
     s = dark_decile_stats(scene)
     assert s["ldr_codes"] <= 16, s
     assert s["hdr_values"] >= 4 * s["ldr_codes"], s
@@ -231,3 +237,26 @@ def test_ensure_scene_two_processes(tmp_path):
     assert verify_scene(scene) == []
     assert [p.name for p in tmp_path.iterdir() if p.is_dir()] == [scene.name]  # no temp or old folders left
     assert _ensure(str(tmp_path)) == paths[0]  # reused, not regenerated
+
+
+def test_synthetic_scenes_go_through_the_recorded_extraction(tmp_path):
+    """ensure_scene extracts with the run's LDR extraction, records it, keeps each extraction in its own folder,
+    and re-extracts (in place, nothing rendered again) a folder whose record is missing."""
+    import json
+
+    from rawslam_exp.data.raw import EXTRACTION_FILE, decode_raw
+
+    kw = dict(seed=3, width=96, height=54, frames=2, progress=False)
+    paper = ensure_scene("standard", tmp_path, **kw)
+    same = ensure_scene("standard", tmp_path, ldr_extraction="same_scaling", **kw)
+    assert paper != same and same.name == paper.name + "_ldr-same_scaling"
+    for d, name in ((paper, "paper_isp"), (same, "same_scaling")):
+        assert json.loads((d / EXTRACTION_FILE).read_text())["ldr_extraction"] == name
+        _, want = decode_raw(d / "raw" / "000001.dng", ldr_extraction=name)
+        assert np.array_equal(cv2.imread(str(d / "ldr" / "000001.png"))[..., ::-1], want)
+    # a folder from before the record existed: re-extracted with the requested extraction, the DNGs untouched
+    (paper / EXTRACTION_FILE).unlink()
+    dng = (paper / "raw" / "000000.dng").stat().st_mtime_ns
+    assert ensure_scene("standard", tmp_path, **kw) == paper
+    assert json.loads((paper / EXTRACTION_FILE).read_text())["ldr_extraction"] == "paper_isp"
+    assert (paper / "raw" / "000000.dng").stat().st_mtime_ns == dng
