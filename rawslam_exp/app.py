@@ -133,6 +133,9 @@ def contract_params(cfg: DictConfig, *, config_hash: str, scene) -> dict[str, st
         "engine.device": _s(cfg.engine.device), "eval.color_refinement_iters": _s(cfg.eval.color_refinement_iters),
         "n_frames_stream": _s(len(scene.frames)),
         "scene.synth": synth_knobs(cfg),
+        # issue 15 items 4, 5: the LDR extraction and the rounding to the bit-depth grid (data/raw.py, data/scene.py)
+        "scene.ldr_extraction": _s(OmegaConf.select(cfg, "scene.ldr_extraction", default="paper_isp")),
+        "scene.requantize": _s(bool(OmegaConf.select(cfg, "scene.requantize", default=True))),
     }
     bb = OmegaConf.to_container(cfg.backbone, resolve=True, enum_to_str=True)
     bb.pop("name", None)
