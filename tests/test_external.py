@@ -113,8 +113,10 @@ def test_droid_w_without_checkout_says_how_to_configure(scene, tmp_path):
 
 def test_rawslam_format_16bit_renders_read_back_linear_with_the_scene_depth_scale():
     # the fake copies the scene's hdr/ and depth/ PNGs as its renders: they must come back as the stream's frames
+    # scene.requantize=false: a render read back is resized in float, while the stream's frames are also rounded to
+    # the 16-bit grid by default (up to 0.5/65535 apart); this test is about the read-back, not that rounding
     cfg = compose(["scene=synthetic/standard", "debug=smoke", "bitdepth=16", "scene.max_frames=4", "backbone=external",
-                   f"backbone.script={FAKE}"])
+                   f"backbone.script={FAKE}", "scene.requantize=false"])
     OmegaConf.update(cfg, "backbone.command", f"{CMD} --renders 4")
     scene = open_configured_scene(cfg)
     bb = make_backbone("external", cfg, scene_info(scene), 0)

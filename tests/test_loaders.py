@@ -519,3 +519,15 @@ def test_missing_mandatory_scene_key_names_the_file_and_key():
         open_scene(cfg, bitdepth=8, width=160, use_cache=False)
     msg = str(exc.value)
     assert "conf/scene/tum/fr1_rpy_test.yaml" in msg and "scene.root" in msg and "'???'" in msg
+
+
+def test_extraction_and_requantize_knobs_at_both_values_under_smoke(tmp_path):
+    """scene.ldr_extraction and scene.requantize at their non-default values drive a smoke run to the end, and
+    change what the 8-bit run sees."""
+    from conftest import run_smoke_seed
+
+    default, _ = run_smoke_seed(tmp_path, ["method=baseline_ldr"], "default")
+    other, _ = run_smoke_seed(tmp_path, ["method=baseline_ldr", "scene.ldr_extraction=same_scaling",
+                                         "scene.requantize=false"], "other")
+    assert "ate_rmse_cm" in default.metrics and "ate_rmse_cm" in other.metrics
+    assert default.metrics["psnr"] != other.metrics["psnr"]
