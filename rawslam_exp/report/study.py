@@ -150,10 +150,10 @@ def nested_bootstrap(by_scene: dict[str, np.ndarray], *, n_boot: int = N_BOOT, c
         return float("nan"), float("nan")
     rng = np.random.default_rng(seed)
     k = len(groups)
-    means = np.empty(n_boot)
-    picks = rng.integers(0, k, size=(n_boot, k))
-    for i in range(n_boot):
-        means[i] = np.mean([rng.choice(groups[j], size=groups[j].size, replace=True).mean() for j in picks[i]])
+    picks = rng.integers(0, k, size=(n_boot, k))  # stage 1: which preset fills each of the k slots
+    # stage 2, independently for every (replicate, slot): that preset's seeds resampled, their mean
+    inner = np.stack([g[rng.integers(0, g.size, size=(n_boot, k, g.size))].mean(axis=-1) for g in groups])
+    means = np.take_along_axis(inner, picks[None], axis=0)[0].mean(axis=1)
     lo, hi = np.quantile(means, [(1 - ci) / 2, 1 - (1 - ci) / 2])
     return float(lo), float(hi)
 
