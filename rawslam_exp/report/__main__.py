@@ -1,10 +1,15 @@
 """``python -m rawslam_exp.report TABLE [--tracking-uri URI] [--experiment NAME] [--sweep NAME] [--out DIR]
-[--format tex,md,csv] [--ate ate_rmse_cm|ate_rmse_kf_cm|ate_mean_cm] [--compare-published] [--data-root DIR]``
+[--format tex,md,csv] [--ate ate_rmse_cm|ate_rmse_kf_cm|ate_mean_cm|ate_paper_cm] [--compare-published]
+[--data-root DIR]`` (``--compare-published`` shows ``ate_paper_cm`` unless ``--ate`` says otherwise)
 
 TABLE: main, tum, across_models, ablation, ate_per_scene, render_per_scene, ablation_per_scene, mlp, dataset,
 stressors, stressors_per_scene, synthetic_ablation, synthetic_ablation_per_scene, gt_mapping, all (every table),
 figures (trajectory overlays, exposure-sweep grid, LDR/HDR histograms as PNG), synthetic_study (issue 9: the
 synthetic tables, basin curves, paired intervals against vanilla_hdr and Kendall tau in one folder).
+``--runs FILE`` builds any of them from a ``report export`` CSV instead of MLflow.
+
+``python -m rawslam_exp.report export --experiment NAME [--experiment NAME …] --out FILE [--tracking-uri URI]``
+writes that CSV (``report/export.py``).
 """
 from __future__ import annotations
 
@@ -22,15 +27,21 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("table", choices=[*TABLES, "all", "figures", "synthetic_study"], metavar="TABLE",
                    help=f"one of {', '.join(TABLES)}, all, figures, synthetic_study")
     p.add_argument("--tracking-uri", default=DEFAULT_URI, help=f"MLflow tracking URI (default {DEFAULT_URI})")
-    p.add_argument("--experiment", default=DEFAULT_EXPERIMENT, help=f"experiment name (default {DEFAULT_EXPERIMENT})")
+    p.add_argument("--runs", default=None, metavar="FILE",
+                   help="read the runs from a `report export` CSV instead of --tracking-uri")
+    p.add_argument("--experiment", default=None,
+                   help=f"experiment name (default {DEFAULT_EXPERIMENT}; with --runs: every experiment in the file)")
     p.add_argument("--sweep", default=None, help="only seed runs tagged rawslam.sweep = NAME (default: every one)")
     p.add_argument("--out", default=str(DEFAULT_OUT), help=f"output folder (default {DEFAULT_OUT}/)")
     p.add_argument("--format", default=",".join(FORMATS), help="comma-separated subset of tex,md,csv")
-    p.add_argument("--ate", default="ate_rmse_cm", choices=ATE_METRICS, help="which ATE the ATE columns show")
+    p.add_argument("--ate", default=None, choices=ATE_METRICS,
+                   help="which ATE the ATE columns show (default ate_rmse_cm; with --compare-published "
+                        "ate_paper_cm, each backbone's own upstream protocol)")
     p.add_argument("--compare-published", action="store_true",
                    help="add the paper's values, deltas and Kendall tau of the row order per metric")
-    p.add_argument("--diagnose-experiment", default="rawslam-diagnose",
-                   help="synthetic_study: the experiment of the `diagnose basin` runs (default rawslam-diagnose)")
+    p.add_argument("--diagnose-experiment", default=None,
+                   help="synthetic_study: the experiment of the `diagnose basin` runs (default rawslam-diagnose; "
+                        "with --runs: every experiment in the file)")
     p.add_argument("--data-root", default=None,
                    help="scene folders for `dataset` and the histograms of `figures` (default $RAWSLAM_DATA or "
                         "data/rawslam)")
@@ -40,15 +51,28 @@ def parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     from rawslam_exp.console import console
 
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["export"]:
+        from rawslam_exp.report.export import main as export_main
+
+        return export_main(argv[1:])
     args = parser().parse_args(argv)
+    if args.runs is None:  # MLflow's defaults; a runs file takes every experiment it holds unless told
+        args.experiment = args.experiment or DEFAULT_EXPERIMENT
+        args.diagnose_experiment = args.diagnose_experiment or "rawslam-diagnose"
     formats = [f.strip() for f in args.format.split(",") if f.strip()]
+    if args.ate is None:  # like with like against published numbers: the backbone's own protocol
+        args.ate = "ate_paper_cm" if args.compare_published else "ate_rmse_cm"
     try:
         if args.table == "synthetic_study":
             from rawslam_exp.report.study import build_synthetic_study
 
             written = {"synthetic_study": build_synthetic_study(
                 uri=args.tracking_uri, experiment=args.experiment, diagnose_experiment=args.diagnose_experiment,
-                out=args.out, formats=formats)}
+                out=args.out, formats=formats, runs_file=args.runs)}
+        elif args.table == "figures" and args.runs is not None:
+            raise ReportError("figures read each run's artifacts (trajectories, renders) from MLflow; --runs "
+                              "holds params and metrics only: use --tracking-uri")
         elif args.table == "figures":
             from rawslam_exp.report.report_figures import build_figures
 
@@ -57,7 +81,7 @@ def main(argv: list[str] | None = None) -> int:
         else:
             written = run_tables([args.table], uri=args.tracking_uri, experiment=args.experiment, sweep=args.sweep,
                                  out=args.out, formats=formats, ate=args.ate, compare=args.compare_published,
-                                 data_root=args.data_root)
+                                 data_root=args.data_root, runs_file=args.runs)
     except (ReportError, SpecError) as exc:
         print(f"report {args.table}: {exc}", file=sys.stderr)  # plain: one unwrapped line
         return 2
