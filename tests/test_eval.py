@@ -298,7 +298,7 @@ def test_tum_rpy_trackers_are_not_failed_by_the_path_fraction():
     """fr1_rpy_test-like numbers: 28 cm of GT path; the LDR baseline at 2.87 cm, ORB-SLAM2 at 3.34 cm, zero
     motion at 4.05 cm. Under the old 10 %-of-path rule (2.8 cm) every tracker failed; the paper's 2.5 m keeps them,
     while the synthetic scenes keep 10 % of their path."""
-    from rawslam_exp.config import compose
+    from rawslam_exp.compose import compose
 
     cfg = compose(["scene=tum/fr1_rpy_test"])
     threshold = F.failure_threshold_m("tum", 0.28, cfg.scene.fail_ate_m)
