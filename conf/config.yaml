@@ -14,8 +14,11 @@ defaults:
 
 hydra:
   callbacks:
-    rawslam:  # creates the MLflow experiment once per multirun, warms the kernels, rebuilds the sweep's tables
+    rawslam:  # sweep id, MLflow experiment and kernel warm-up at the start; the sweep table and exit status at the end
       _target_: rawslam_exp.report.callback.RawslamCallback
+  job_logging:
+    root:
+      handlers: [file]  # the run's messages go to <job dir>/__main__.log; the terminal shows the rich console
   job:
     chdir: false  # relative paths and sqlite:///mlflow.db resolve against the launch directory
   run:

@@ -15,16 +15,23 @@ def main(cfg: DictConfig) -> None:
     from hydra.core.hydra_config import HydraConfig
     from hydra.types import RunMode
 
-    from rawslam_exp.app import run_job  # imported late so --help and tab completion stay fast
+    from rawslam_exp.app import is_crash, run_job  # imported late so --help and tab completion stay fast
     from rawslam_exp.console import console
 
     try:
-        run_job(cfg)
+        summary = run_job(cfg)
     except (ValueError, FileNotFoundError, NotImplementedError) as exc:
         # Bad input or a bad value: one line naming the file or key. A sweep goes on with its other jobs.
         console.print(f"[red]error:[/red] {exc}")
         if HydraConfig.get().mode != RunMode.MULTIRUN:
             raise SystemExit(2) from None
+        return
+    # A single run whose every seed crashed (an exception or a killed process) is an error; failure by the rule
+    # or an early stop is a result (exit 0). A multirun decides at its end (report/callback.py), after every job.
+    if HydraConfig.get().mode != RunMode.MULTIRUN and summary and all(is_crash(row) for row in summary):
+        console.print(f"[red]every seed crashed[/red] ({', '.join(str(r['seed']) for r in summary)}); "
+                      f"see each seed dir's traceback.txt")
+        raise SystemExit(1)
 
 
 if __name__ == "__main__":

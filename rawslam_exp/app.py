@@ -7,9 +7,14 @@ still completes and ``python -m rawslam_exp.sync`` logs it later.
 """
 from __future__ import annotations
 
+import hashlib
+import json
+import logging
 import multiprocessing as mp
 import signal
 import time
+import uuid
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -21,6 +26,9 @@ from rich.tree import Tree
 from rawslam_exp.config import CONF_DIR, alpha_threshold_for_bits
 from rawslam_exp.config import choice_str
 from rawslam_exp.console import console
+from rawslam_exp.records.seed_log import KILLED_REASON
+
+log = logging.getLogger(__name__)
 
 #: switch → config key, in the order of the method table (reports recognise rows by these params)
 SWITCHES = {"backbone": "backbone.name", "loss": "loss.name", "param": "param.name",
@@ -81,16 +89,41 @@ def preset_switches(name: str) -> dict[str, str] | None:
     return out
 
 
+def _default_switches() -> dict[str, str]:
+    """The switch values a preset leaves to ``conf/config.yaml``'s defaults list (and the schema's ``ssim_term``)."""
+    data = yaml.safe_load((CONF_DIR / "config.yaml").read_text()) or {}
+    out = {}
+    for entry in data.get("defaults", []):
+        if isinstance(entry, dict):
+            for group, value in entry.items():
+                if group in SWITCHES and value is not None:
+                    out[group] = str(value)
+    out.setdefault("ssim_term", "true")
+    return out
+
+
+def changed_switches(cfg: DictConfig) -> dict[str, str]:
+    """The switches whose value differs from what the method preset gives (its own settings, and the entry
+    config's defaults for the switches it leaves alone), in ``SWITCHES`` order; None-free strings."""
+    preset = preset_switches(str(cfg.method))
+    if preset is None:
+        return {}
+    expected = {**_default_switches(), **preset}
+    out = {}
+    for key, path in SWITCHES.items():
+        value = choice_str(OmegaConf.select(cfg, path))
+        if key in expected and value != expected[key]:
+            out[key] = value
+    return out
+
+
 def recorded_method(cfg: DictConfig) -> str:
-    """The preset name if the run's switches are exactly the preset's, else ``custom`` (a preset overridden
-    on the command line is no longer that row of the table)."""
-    switches = preset_switches(str(cfg.method))
-    if switches is None:
+    """The recorded ``method``: the preset name when the run's switches are the preset's, else the preset and
+    the switches the command line changed, e.g. ``ours_hdr+loss=l1+param=log`` (the preset's other switches
+    stay on). ``custom`` when ``method`` names no preset."""
+    if preset_switches(str(cfg.method)) is None:
         return "custom"
-    for key, value in switches.items():
-        if choice_str(OmegaConf.select(cfg, SWITCHES[key])) != value:
-            return "custom"
-    return str(cfg.method)
+    return "+".join([str(cfg.method), *(f"{k}={v}" for k, v in changed_switches(cfg).items())])
 
 
 def _flatten(prefix: str, node: Any, out: dict[str, str]) -> None:
@@ -112,34 +145,91 @@ def synth_knobs(cfg: DictConfig) -> str:
     return ",".join(f"{k}={choice_str(v)}" for k, v in sorted(knobs.items())) or "defaults"
 
 
+#: composed-config keys not recorded under ``cfg.``: the seed list (each run has its ``seed``), where the
+#: record goes, and whether to resume (how it ran, not what)
+UNRECORDED_KEYS = ("seeds", "mlflow", "resume")
+#: the MLflow record's contract params (DESIGN.md), short and top level; ``seed`` is added per seed run
+CONTRACT_KEYS = ("backbone", "dataset", "scene", "bitdepth", "loss", "param", "weighting", "ssim_term", "method",
+                 "config_hash")
+
+
 def contract_params(cfg: DictConfig, *, config_hash: str, scene) -> dict[str, str]:
-    """The MLflow record's params (DESIGN.md), all strings, plus the backbone's hyperparameters flattened."""
+    """The MLflow record's params, all strings: the contract params (DESIGN.md) short and top level, the rest
+    of the composed config flattened under ``cfg.`` (``cfg.scene.synth`` as its sorted knob list, the stressor
+    table's rows), and the stream as opened under ``stream.``."""
     params = {
-        "backbone": choice_str(cfg.backbone.name), "dataset": choice_str(scene.dataset), "scene": choice_str(scene.name),
-        "bitdepth": choice_str(cfg.bitdepth.bits), "loss": choice_str(cfg.loss.name), "param": choice_str(cfg.param.name),
-        "weighting": choice_str(cfg.weighting.name), "ssim_term": choice_str(bool(cfg.ssim_term)), "method": recorded_method(cfg),
-        "config_hash": config_hash, "alpha_threshold": repr(float(cfg.bitdepth.alpha_threshold)),
-        "rgb_boundary_threshold": choice_str(cfg.weighting.rgb_boundary_threshold),
-        "edge_threshold": choice_str(cfg.weighting.edge_threshold), "engine.width": choice_str(scene.width),
-        "engine.height": choice_str(scene.height), "engine.rasterizer": choice_str(cfg.engine.rasterizer),
-        "engine.device": choice_str(cfg.engine.device), "eval.color_refinement_iters": choice_str(cfg.eval.color_refinement_iters),
-        "n_frames_stream": choice_str(len(scene.frames)),
-        "scene.synth": synth_knobs(cfg),
+        "backbone": choice_str(cfg.backbone.name), "dataset": choice_str(scene.dataset),
+        "scene": choice_str(scene.name), "bitdepth": choice_str(cfg.bitdepth.bits),
+        "loss": choice_str(cfg.loss.name), "param": choice_str(cfg.param.name),
+        "weighting": choice_str(cfg.weighting.name), "ssim_term": choice_str(bool(cfg.ssim_term)),
+        "method": recorded_method(cfg), "config_hash": config_hash,
     }
-    bb = OmegaConf.to_container(cfg.backbone, resolve=True, enum_to_str=True)
-    bb.pop("name", None)
-    _flatten("backbone", bb, params)
+    tree = OmegaConf.to_container(cfg, resolve=True, enum_to_str=True)
+    for key in UNRECORDED_KEYS:
+        tree.pop(key, None)
+    tree.get("scene", {}).pop("synth", None)
+    _flatten("cfg", tree, params)
+    params["cfg.scene.synth"] = synth_knobs(cfg)
+    params.update({"stream.width": str(scene.width), "stream.height": str(scene.height),
+                   "stream.n_frames": str(len(scene.frames))})
     return params
 
 
-def _hydra_context() -> tuple[Path | None, dict[str, str]]:
+@dataclass
+class HydraContext:
+    """What the Hydra app knows about this job (all empty when composed outside a Hydra app)."""
+
+    output_dir: Path | None = None
+    choices: dict[str, str] = field(default_factory=dict)
+    multirun: bool = False
+    job_num: int = 0
+    sweep_dir: Path | None = None
+    overrides: list[str] = field(default_factory=list)  # the job's own command-line overrides
+
+
+def _hydra_context() -> HydraContext:
     try:
         from hydra.core.hydra_config import HydraConfig
+        from hydra.types import RunMode
 
         hc = HydraConfig.get()
-        return Path(hc.runtime.output_dir), {k: choice_str(v) for k, v in hc.runtime.choices.items() if v is not None}
     except Exception:  # composed outside a Hydra app (tests, notebooks)
-        return None, {}
+        return HydraContext()
+    multirun = hc.mode == RunMode.MULTIRUN
+    return HydraContext(output_dir=Path(hc.runtime.output_dir),
+                        choices={k: choice_str(v) for k, v in hc.runtime.choices.items() if v is not None},
+                        multirun=multirun, job_num=int(hc.job.get("num", 0) or 0) if multirun else 0,
+                        sweep_dir=Path(hc.sweep.dir).resolve() if multirun else None,
+                        overrides=[str(o) for o in hc.overrides.task])
+
+
+#: file in the multirun folder holding the launch's sweep id (written by the Hydra callback at the start)
+SWEEP_ID_FILE = "sweep_id.txt"
+#: file in each job folder with the job's seed summary (the callback reads them at the end of the multirun)
+JOB_SUMMARY_FILE = "job_summary.json"
+
+
+def new_sweep_id() -> str:
+    """A sweep id unique per launch: launch time and a random suffix."""
+    return time.strftime("%Y%m%d-%H%M%S") + "-" + uuid.uuid4().hex[:6]
+
+
+def sweep_id_for(sweep_dir: Path) -> str:
+    """The launch's sweep id: the one the callback wrote into the multirun folder, else (callback disabled) one
+    derived from the folder itself, so every job of the launch agrees."""
+    path = Path(sweep_dir) / SWEEP_ID_FILE
+    if path.is_file():
+        text = path.read_text().strip()
+        if text:
+            return text
+    return "dir-" + hashlib.sha1(str(Path(sweep_dir).resolve()).encode()).hexdigest()[:12]
+
+
+def is_crash(row: dict) -> bool:
+    """A seed that crashed (an exception or a killed process), as opposed to a result: ok, an early stop, or a
+    failure by the rule."""
+    reason = str(row.get("reason") or "")
+    return row.get("status") == "failed" and (reason.startswith("crashed:") or bool(KILLED_REASON.match(reason)))
 
 
 def _seed_main(cfg_yaml: str, seed: int, seed_dir: str, progress: bool) -> None:
@@ -163,55 +253,65 @@ def _exit_reason(exitcode: int | None) -> str:
 
 def run_job(cfg: DictConfig, *, job_dir: str | Path | None = None, progress: bool = True) -> list[dict]:
     """Run every seed of one configuration; returns one summary dict per seed."""
+    from rawslam_exp.records.hashing import code_version, config_hash
     from rawslam_exp.records.mlflow_client import RecordError, get_or_create_experiment, normalize_uri
     from rawslam_exp.records.parent_runs import get_or_create_parent, update_parent
-    from rawslam_exp.records.seed_log import find_finished_seed, log_seed_dir
-    from rawslam_exp.records.hashing import code_version, config_hash
     from rawslam_exp.records.rundir import read_json, read_status, utc_now, write_json, write_status
+    from rawslam_exp.records.seed_log import find_finished_seed, log_seed_dir
     from rawslam_exp.runner import open_configured_scene
 
     validate_config(cfg)
-    console.print(config_tree(cfg))
-    hydra_dir, choices = _hydra_context()
-    job_dir = Path(job_dir) if job_dir is not None else (hydra_dir or Path("outputs") / time.strftime("%Y%m%d-%H%M%S"))
+    hydra = _hydra_context()
+    if hydra.job_num == 0:  # the tree once per launch; later jobs of a multirun differ only by their overrides
+        console.print(config_tree(cfg))
+    else:
+        console.print(f"job {hydra.job_num}: {' '.join(hydra.overrides) or '(no overrides)'}")
+    log.info("job %s: overrides %s", hydra.job_num, " ".join(hydra.overrides) or "(none)")
+    job_dir = Path(job_dir) if job_dir is not None else (hydra.output_dir or Path("outputs") / time.strftime("%Y%m%d-%H%M%S"))
     job_dir.mkdir(parents=True, exist_ok=True)
 
     scene = open_configured_scene(cfg)  # validates the frames and generates a synthetic scene once, here
-    console.print(f"scene {scene.dataset}/{scene.name}: {len(scene.frames)} frames at {scene.width}x{scene.height}, "
-                  f"{scene.bitdepth}-bit")
+    _say(f"scene {scene.dataset}/{scene.name}: {len(scene.frames)} frames at {scene.width}x{scene.height}, "
+         f"{scene.bitdepth}-bit")
     code = code_version()
     chash = config_hash(cfg, scene_digest=scene.digest, code_version=code)
     params = contract_params(cfg, config_hash=chash, scene=scene)
     tags = {"rawslam.role": "seed", "rawslam.config_hash": chash, "rawslam.sweep": str(cfg.sweep_name),
             "rawslam.code_version": code, "rawslam.scene_digest": scene.digest,
-            **{f"rawslam.choice.{k}": v for k, v in choices.items() if not k.startswith("hydra/")}}
+            "rawslam.overrides": json.dumps(hydra.overrides),
+            **{f"rawslam.choice.{k}": v for k, v in hydra.choices.items() if not k.startswith("hydra/")}}
+    if hydra.sweep_dir is not None:
+        tags["rawslam.sweep_id"] = sweep_id_for(hydra.sweep_dir)
     # absolute, so a later sync from another directory logs to the same store
     uri, experiment = normalize_uri(str(cfg.mlflow.uri)), str(cfg.mlflow.experiment)
     retry = {"retries": int(cfg.mlflow.retries), "retry_wait_s": float(cfg.mlflow.retry_wait_s)}
+    cfg_yaml = OmegaConf.to_yaml(cfg, resolve=True)
 
     parent_id = None
     try:
         get_or_create_experiment(uri, experiment)
         parent_tags = {**tags, "rawslam.role": "config"}
-        parent_id = get_or_create_parent(uri, experiment, chash, params, parent_tags)
+        parent_id = get_or_create_parent(uri, experiment, chash, params, parent_tags, config_yaml=cfg_yaml)
     except RecordError as exc:
-        console.print(f"[yellow]tracking server unavailable ({exc}); seeds still run and can be synced later")
+        _say(f"tracking server unavailable ({exc}); seeds still run and can be synced later", "yellow")
 
     if mp.get_start_method(allow_none=True) not in (None, *mp.get_all_start_methods()):
         mp.set_start_method("spawn", force=True)  # a joblib (loky) worker's "loky" is unknown to a spawned child
     ctx = mp.get_context("spawn")  # a fresh interpreter per seed: no forked OpenMP/numba state
-    cfg_yaml = OmegaConf.to_yaml(cfg, resolve=True)
     summary = []
     for seed in [int(s) for s in cfg.seeds]:
         sd = job_dir / f"seed_{seed}"  # made below only if the seed runs: a skipped seed leaves no empty dir
         if bool(cfg.resume) and parent_id is not None:
             try:
-                done = find_finished_seed(uri, experiment, chash, seed)
+                done = find_finished_seed(uri, experiment, chash, seed, with_status=True)
             except RecordError:
                 done = None
             if done:
-                console.print(f"seed {seed}: skipped, already recorded as run {done} (resume=false reruns it)")
-                summary.append({"seed": seed, "status": "skipped", "run_id": done})
+                done_id, done_status = done
+                _say(f"seed {seed}: skipped, already recorded as run {done_id} ({done_status} earlier; "
+                     f"resume=false reruns it)")
+                summary.append({"seed": seed, "status": "skipped", "run_id": done_id,
+                                "reason": f"{done_status} earlier"})
                 continue
         sd.mkdir(parents=True, exist_ok=True)
         write_json(sd, "params.json", {**params, "seed": str(seed)})
@@ -233,28 +333,43 @@ def run_job(cfg: DictConfig, *, job_dir: str | Path | None = None, progress: boo
         if "lpips" in absent:
             seed_tags["rawslam.lpips_unavailable"] = str(absent["lpips"])[:4000]
         write_json(sd, "tags.json", seed_tags)
+        _say(f"seed {seed}: {status['status']}" + (f" ({status['reason']})" if status.get("reason") else ""),
+             None if status["status"] == "ok" else "yellow")
         run_id = None
         log_uri = DEAD_TRACKING_URI if choice_str(cfg.fault) == "server_down" else uri
         try:
-            run_id = log_seed_dir(sd, uri=log_uri, experiment=experiment, parent_run_id=parent_id,
-                                        mlflow_status="KILLED" if killed else "FINISHED", **retry)
+            # MLflow status: FINISHED (ok), FAILED (failed: crash, early stop, the rule), KILLED (process died)
+            run_id = log_seed_dir(sd, uri=log_uri, experiment=experiment, parent_run_id=parent_id, **retry)
         except RecordError as exc:
-            console.print(f"[yellow]seed {seed}: recorded in {sd} but not logged ({exc})")
+            _say(f"seed {seed}: recorded in {sd} but not logged ({exc})", "yellow")
         summary.append({"seed": seed, "status": status["status"], "reason": status.get("reason"), "run_id": run_id,
                         "dir": str(sd)})
     if parent_id is not None:
         try:
             update_parent(uri, parent_id)
         except RecordError as exc:
-            console.print(f"[yellow]parent run not updated ({exc})")
+            _say(f"parent run not updated ({exc})", "yellow")
+    write_json(job_dir, JOB_SUMMARY_FILE, {"job_dir": str(job_dir), "overrides": hydra.overrides,
+                                           "method": params["method"], "seeds": summary})
     _print_summary(summary, job_dir)
     return summary
 
 
+def _say(message: str, style: str | None = None) -> None:
+    """A run message on the terminal and through ``logging`` (Hydra's ``<job dir>/__main__.log``)."""
+    console.print(f"[{style}]{message}[/{style}]" if style else message, markup=bool(style), highlight=False)
+    (log.warning if style == "yellow" else log.info)("%s", message)
+
+
 def _print_summary(summary: list[dict], job_dir: Path) -> None:
     table = Table(title=f"seeds ({job_dir})")
-    for col in ("seed", "status", "reason", "run id"):
-        table.add_column(col)
+    table.add_column("seed")
+    table.add_column("status")
+    table.add_column("reason", overflow="fold")  # wrapped, never cut: the reason names the file
+    table.add_column("run id", no_wrap=True)
     for row in summary:
         table.add_row(str(row["seed"]), row["status"], str(row.get("reason") or ""), str(row.get("run_id") or ""))
     console.print(table)
+    for row in summary:
+        log.info("seed %s: %s%s (run %s)", row["seed"], row["status"],
+                 f" ({row['reason']})" if row.get("reason") else "", row.get("run_id") or "not logged")

@@ -14,23 +14,23 @@ groups:
   HDR: {palette: hdr}
 rows:
   - {key: baseline_ldr, label: MonoGS (LDR), group: LDR,
-     match: {backbone.tracking.use_gt_poses: "true", backbone: monogs, bitdepth: "8", loss: l1, param: linear,
+     match: {cfg.backbone.tracking.use_gt_poses: "true", backbone: monogs, bitdepth: "8", loss: l1, param: linear,
              weighting: none, ssim_term: "true"}}
   - {key: ours_ldr, label: Ours (LDR), group: LDR,
-     match: {backbone.tracking.use_gt_poses: "true", backbone: monogs, bitdepth: "8", loss: reinhard, param: log,
+     match: {cfg.backbone.tracking.use_gt_poses: "true", backbone: monogs, bitdepth: "8", loss: reinhard, param: log,
              weighting: scharr, ssim_term: "true"}}
   - {key: vanilla_hdr, label: Vanilla HDR (linear), group: HDR, section: true,
-     match: {backbone.tracking.use_gt_poses: "true", backbone: monogs, bitdepth: "16", loss: l1, param: linear,
+     match: {cfg.backbone.tracking.use_gt_poses: "true", backbone: monogs, bitdepth: "16", loss: l1, param: linear,
              weighting: none, ssim_term: "false"}}
   - {key: hdr_module, label: + log, group: HDR,
-     match: {backbone.tracking.use_gt_poses: "true", backbone: monogs, bitdepth: "16", loss: l1, param: log,
+     match: {cfg.backbone.tracking.use_gt_poses: "true", backbone: monogs, bitdepth: "16", loss: l1, param: log,
              weighting: none, ssim_term: "false"}}
   - {key: mlp_hdr, label: + MLP colour, group: HDR,
-     match: {backbone.tracking.use_gt_poses: "true", backbone: monogs, bitdepth: "16", loss: l1, param: mlp,
+     match: {cfg.backbone.tracking.use_gt_poses: "true", backbone: monogs, bitdepth: "16", loss: l1, param: mlp,
              weighting: none, ssim_term: "false"}}
   - {key: reinhard_hdr, label: + Reinhard (linear), group: HDR,
-     match: {backbone.tracking.use_gt_poses: "true", backbone: monogs, bitdepth: "16", loss: reinhard,
+     match: {cfg.backbone.tracking.use_gt_poses: "true", backbone: monogs, bitdepth: "16", loss: reinhard,
              param: linear, weighting: none, ssim_term: "false"}}
   - {key: ours_hdr, label: Ours (HDR), group: HDR,
-     match: {backbone.tracking.use_gt_poses: "true", backbone: monogs, bitdepth: "16", loss: reinhard, param: log,
+     match: {cfg.backbone.tracking.use_gt_poses: "true", backbone: monogs, bitdepth: "16", loss: reinhard, param: log,
              weighting: scharr, ssim_term: "true"}}

@@ -31,10 +31,11 @@ def seed_runs(store, name):
     return client, client.search_runs([exp.experiment_id], "tags.`rawslam.role` = 'seed'")
 
 
-def test_recorded_method_is_custom_once_a_switch_differs():
+def test_recorded_method_labels_the_switches_that_differ_from_the_preset():
+    # issue 18: no longer "custom"; the label names the preset and what the command line changed
     assert recorded_method(compose(["method=ours_hdr"])) == "ours_hdr"
-    assert recorded_method(compose(["method=ours_hdr", "loss=l1"])) == "custom"
-    assert recorded_method(compose(["method=ours_hdr", "ssim_term=false"])) == "custom"
+    assert recorded_method(compose(["method=ours_hdr", "loss=l1"])) == "ours_hdr+loss=l1"
+    assert recorded_method(compose(["method=ours_hdr", "ssim_term=false"])) == "ours_hdr+ssim_term=false"
 
 
 def test_monogs_seed_record_follows_the_contract(store, tmp_path):

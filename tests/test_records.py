@@ -14,6 +14,7 @@ import subprocess
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from rawslam_exp.records import rundir
@@ -141,7 +142,8 @@ def test_log_seed_dir_writes_the_contract_record_once(tmp_path, store):
     assert rundir.read_status(d)["mlflow_run_id"] == run_id
     c = client(store)
     run = c.get_run(run_id)
-    assert run.info.status == "FINISHED" and run.info.run_name == "seed_0"
+    assert run.info.status == "FINISHED" and run.info.run_name == "ours_hdr · standard · seed 0"
+    assert "mlflow.note.content" not in run.data.tags  # an ok run has no failure description
     params = json.loads((d / "params.json").read_text())
     assert run.data.params == params
     for key in ("backbone", "dataset", "scene", "bitdepth", "loss", "param", "weighting", "ssim_term", "seed",
@@ -192,8 +194,9 @@ def test_nonfinite_metric_is_absent_and_tagged(tmp_path, store):
     d = make_seed_dir(tmp_path / "job", 0, uri=store, status="failed", reason="non-finite map",
                       metrics={"ate_rmse_cm": float("nan"), "n_frames": 7})
     run = client(store).get_run(log_seed_dir(d, retries=0))
-    assert run.info.status == "FINISHED"  # the record is complete; ours says failed
+    assert run.info.status == "FAILED"  # a complete record of a failed verdict (not KILLED: no rerun)
     assert run.data.tags["rawslam.status"] == "failed"
+    assert run.data.tags["mlflow.note.content"] == "failed: non-finite map"
     assert run.data.tags["rawslam.failure_reason"] == "non-finite map"
     assert "ate_rmse_cm" not in run.data.metrics and run.data.metrics["n_frames"] == 7
     assert run.data.tags["rawslam.nonfinite_metrics"] == "ate_rmse_cm"
@@ -237,6 +240,10 @@ def test_parent_means_over_surviving_seeds(tmp_path, store):
     assert run.data.tags["rawslam.role"] == "config" and run.data.tags["rawslam.status"] == "ok"
     assert run.data.metrics["ate_rmse_cm"] == pytest.approx((1.0 + 3.0) / 2)  # seeds 0 and 2 only
     assert run.data.metrics["psnr"] == pytest.approx((30.0 + 28.0) / 2)
+    # spread of seeds 0 and 2, logged at display precision (1e-4 cm, 1e-3 dB)
+    assert run.data.metrics["ate_rmse_cm_std"] == pytest.approx(np.std([1.0, 3.0], ddof=1), abs=1e-4)
+    assert run.data.metrics["psnr_std"] == pytest.approx(np.std([30.0, 28.0], ddof=1), abs=1e-3)
+    assert run.info.run_name == "ours_hdr · standard"
     assert run.data.metrics["n_failed"] == 1 and run.data.metrics["n_seeds"] == 3
     assert not any(k.startswith("frame/") for k in run.data.metrics)
     assert "seed" not in run.data.params and run.data.params["config_hash"] == "a1b2c3d4e5f6"
@@ -252,8 +259,10 @@ def test_parent_fails_only_when_every_seed_failed(tmp_path, store):
     parent, _ = _log_job(tmp_path, store, ["failed", "failed"], chash="ffff00001111")
     summary = update_parent(store, parent, retries=0)
     assert summary["status"] == "failed" and summary["n_failed"] == 2 and summary["metrics"] == {}
-    tags = client(store).get_run(parent).data.tags
+    run = client(store).get_run(parent)
+    tags = run.data.tags
     assert tags["rawslam.status"] == "failed" and "ATE 3.1 m" in tags["rawslam.failure_reason"]
+    assert run.info.status == "FAILED" and "ATE 3.1 m" in tags["mlflow.note.content"]
 
 
 def test_find_finished_seed_ignores_running_and_other_hashes(tmp_path, store):
@@ -272,6 +281,9 @@ def test_find_finished_seed_ignores_running_and_other_hashes(tmp_path, store):
     c.set_terminated(killed.info.run_id, "KILLED")
     assert find_finished_seed(store, "rawslam-test", "a1b2c3d4e5f6", 0, retries=0) == ids[0]
     assert find_finished_seed(store, "rawslam-test", "a1b2c3d4e5f6", 1, retries=0) == ids[1]  # failed counts
+    assert client(store).get_run(ids[1]).info.status == "FAILED"  # read by rawslam.status, not only FINISHED
+    assert find_finished_seed(store, "rawslam-test", "a1b2c3d4e5f6", 1, retries=0, with_status=True) == (
+        ids[1], "failed")
     assert find_finished_seed(store, "rawslam-test", "a1b2c3d4e5f6", 2, retries=0) is None
     assert find_finished_seed(store, "rawslam-test", "a1b2c3d4e5f6", 3, retries=0) is None
     assert find_finished_seed(store, "rawslam-test", "bbbbbbbbbbbb", 0, retries=0) is None

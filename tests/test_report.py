@@ -328,9 +328,13 @@ def test_cli_writes_all_formats(main_store, tmp_path):
     out = tmp_path / "out"
     assert cli_main(["all", "--tracking-uri", main_store, "--out", str(out), "--compare-published",
                      "--data-root", str(tmp_path / "none")]) == 0
+    runs = load_seed_runs(main_store, "rawslam")
     for t in TABLES:
+        # issue 18: a table no run matches is not written (dataset reads scene folders, not runs: as before)
+        matched = t == "dataset" or any(e.n_runs for e in build_table(t, runs).entries)
         for f in ("tex", "md", "csv"):
-            assert (out / f"{t}.{f}").is_file(), (t, f)
+            assert (out / f"{t}.{f}").is_file() == matched, (t, f, matched)
+    assert (out / "main.md").is_file() and not (out / "tum.md").exists()  # the store has no TUM runs
     assert cli_main(["ablation", "--tracking-uri", main_store, "--out", str(out / "md"), "--format", "md"]) == 0
     assert sorted(p.name for p in (out / "md").iterdir()) == ["ablation.md"]
 

@@ -129,7 +129,7 @@ def test_sweep_finishes_with_one_seed_dir_per_case_and_nothing_lost(fault_sweep)
 
 def test_backbone_exception_is_a_failed_record(fault_sweep):
     rec = _by_seed(fault_sweep["after_sweep"])[1]
-    assert (rec["status"], rec["rawslam.status"]) == ("FINISHED", "failed")
+    assert (rec["status"], rec["rawslam.status"]) == ("FAILED", "failed")
     assert "injected fault: exception inside the backbone" in rec["reason"]
     d = fault_sweep["dirs_after_sweep"][1][0]
     assert "injected fault" in (d / "traceback.txt").read_text()
@@ -138,7 +138,7 @@ def test_backbone_exception_is_a_failed_record(fault_sweep):
 
 def test_nan_in_the_map_is_a_failed_record(fault_sweep):
     rec = _by_seed(fault_sweep["after_sweep"])[4]
-    assert (rec["status"], rec["rawslam.status"]) == ("FINISHED", "failed")
+    assert (rec["status"], rec["rawslam.status"]) == ("FAILED", "failed")
     assert "non-finite" in rec["reason"]
     metrics = json.loads((fault_sweep["dirs_after_sweep"][4][0] / "metrics.json").read_text())
     assert all(v == v for v in metrics.values())  # NaN is absent, never recorded as a value

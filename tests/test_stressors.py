@@ -42,5 +42,5 @@ def test_every_stressor_knob_set_has_a_table_row():
     params = compose(["+sweep=stressors"], return_hydra_config=True).hydra.sweeper.params
     sets = OverridesParser.create().parse_override(f"scene.synth={params['++scene.synth']}").sweep_iterator()
     recorded = {synth_knobs(OmegaConf.create({"scene": {"synth": s}})) for s in sets}
-    rows = {r.match["scene.synth"] for r in load_spec("stressors").rows}
+    rows = {r.match["cfg.scene.synth"] for r in load_spec("stressors").rows}
     assert recorded == rows and "defaults" in rows

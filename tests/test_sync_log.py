@@ -29,7 +29,11 @@ def test_sync_log_records_a_seed_run(tmp_path, capsys, monkeypatch):
     assert run.data.params["backbone"] == "rgbdslam" and run.data.params["scene"] == "fr1_xyz"
     assert run.data.params["method"] == "rgbdslam" and run.data.params["bitdepth"] == "8"
     assert run.data.tags["rawslam.status"] == "ok"
-    assert run.data.metrics["ate_rmse_cm"] == pytest.approx(ate, rel=1e-12)
+    assert run.data.metrics["ate_rmse_cm"] == round(ate, 4)  # logged at the precision that matters (1 µm)
+    import json
+
+    seed_dir = next(tmp_path.glob("outputs/outside/*/seed_0"))  # the run dir keeps every digit
+    assert json.loads((seed_dir / "metrics.json").read_text())["ate_rmse_cm"] == pytest.approx(ate, rel=1e-12)
 
 
 def test_sync_log_bad_param_is_one_line(tmp_path, capsys):

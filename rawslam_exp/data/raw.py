@@ -380,13 +380,13 @@ def _extract_in_pool(todo: list[tuple], workers: int, results: dict, advance) ->
 
 
 def extract_scene(scene_dir, *, force: bool = False, workers: int | None = None, ldr_auto_bright: bool = False,
-                  progress: bool = True) -> ExtractReport:
+                  progress: bool = True, label: str | None = None) -> ExtractReport:
     """Decode every frame listed in ``groundtruth.txt`` into ``hdr/`` and ``ldr/``, then verify the scene.
 
     Skips frames whose two PNGs exist unless ``force``; parallel over frames (``workers`` processes, default
     ``os.cpu_count()``; 1 = in this process); per-frame errors are collected in the report, never raised.
     Raises ``FileNotFoundError`` / ``ValueError`` (naming the path) for a missing scene folder or a missing or
-    malformed ``groundtruth.txt``.
+    malformed ``groundtruth.txt``. ``label``: the scene's name on the progress bar (default: the folder's).
     """
     t0 = time.perf_counter()
     scene = Path(scene_dir)
@@ -407,7 +407,7 @@ def extract_scene(scene_dir, *, force: bool = False, workers: int | None = None,
     workers = min(workers, max(1, len(todo)))
     results: dict[str, str | None] = {}
     with _progress(progress and bool(todo)) as bar:
-        task = bar.add_task(f"extract {scene.name}", total=len(todo))
+        task = bar.add_task(f"extract {label or scene.name}", total=len(todo))
         if workers == 1:
             for args in todo:
                 fid, err = _extract_frame(*args)

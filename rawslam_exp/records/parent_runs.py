@@ -3,21 +3,24 @@ recomputed from its complete seed children (means over surviving seeds, counts, 
 from __future__ import annotations
 
 import math
+import statistics
+import tempfile
 import time
+from pathlib import Path
 from typing import Any, Mapping
 
 from rawslam_exp.records.mlflow_client import (chunks, clip_text, get_or_create_experiment, quote, search_all_runs,
                                                tracker_for)
-from rawslam_exp.records.seed_log import is_complete_record
+from rawslam_exp.records.seed_log import is_complete_record, natural_precision, run_label
 from rawslam_exp.records.tags import (TAG_ROLE, TAG_STATUS, TAG_REASON, TAG_HASH, TAG_LPIPS_UNAVAILABLE,
-                                      TAG_FAILED_SEEDS, TAG_SUPERSEDED_BY, TAG_NONFINITE, TAG_TRUNCATED, TAG_PARENT,
+                                      TAG_FAILED_SEEDS, TAG_SUPERSEDED_BY, TAG_NONFINITE, TAG_TRUNCATED, TAG_PARENT, TAG_DESCRIPTION,
                                       ROLE_SEED, ROLE_CONFIG, STEP_PREFIX, SYSTEM_PREFIX, MAX_PARAMS_TAGS_PER_BATCH,
                                       MAX_METRICS_PER_BATCH, MAX_PARAM_LEN, MAX_TAG_LEN)
 
 #: Seed-only entries a parent does not carry.
 _SEED_ONLY_PARAMS = ("seed",)
 _SEED_ONLY_TAGS = (TAG_ROLE, TAG_STATUS, TAG_REASON, TAG_LPIPS_UNAVAILABLE, TAG_NONFINITE, TAG_SUPERSEDED_BY,
-                   TAG_TRUNCATED, TAG_PARENT, "mlflow.runName")
+                   TAG_TRUNCATED, TAG_PARENT, TAG_DESCRIPTION, "mlflow.runName")
 
 
 def parent_params(params: Mapping[str, Any]) -> dict[str, str]:
@@ -31,9 +34,11 @@ def parent_tags(tags: Mapping[str, Any]) -> dict[str, str]:
 
 
 def get_or_create_parent(uri: str, experiment: str, config_hash: str, params: Mapping[str, Any],
-                         tags: Mapping[str, Any], *, retries: int = 3, retry_wait_s: float = 1.0) -> str:
+                         tags: Mapping[str, Any], *, retries: int = 3, retry_wait_s: float = 1.0,
+                         config_yaml: str | None = None) -> str:
     """The configuration's parent run (``rawslam.role = config``), reused when one with this hash exists
-    (the oldest, so concurrent callers converge), else created RUNNING; ``update_parent`` finishes it."""
+    (the oldest, so concurrent callers converge), else created RUNNING and named ``<method> · <scene>``;
+    ``update_parent`` finishes it. ``config_yaml`` (the composed config) becomes its ``config.yaml`` artifact."""
     from mlflow.entities import Param, RunTag
 
     tr = tracker_for(uri, retries, retry_wait_s)
@@ -49,8 +54,7 @@ def get_or_create_parent(uri: str, experiment: str, config_hash: str, params: Ma
             for chunk in chunks(refresh, MAX_PARAMS_TAGS_PER_BATCH):
                 tr.call("log_batch", run_id, tags=chunk)
             return run_id
-        name = f"{params.get('method', 'config')}-{params.get('scene', '')}-{config_hash}".replace("--", "-")
-        run = tr.call("create_run", exp_id, run_name=name,
+        run = tr.call("create_run", exp_id, run_name=run_label(params),
                       tags={TAG_ROLE: ROLE_CONFIG, TAG_HASH: str(config_hash)})
     run_id = run.info.run_id
     plist = [Param(k, clip_text(v, MAX_PARAM_LEN)[0]) for k, v in sorted(parent_params(params).items())]
@@ -60,6 +64,11 @@ def get_or_create_parent(uri: str, experiment: str, config_hash: str, params: Ma
     tag_list = [RunTag(k, v) for k, v in sorted(clean_tags.items()) if k not in (TAG_ROLE, TAG_HASH)]
     for chunk in chunks(tag_list, MAX_PARAMS_TAGS_PER_BATCH):
         tr.call("log_batch", run_id, tags=chunk)
+    if config_yaml is not None:
+        with tempfile.TemporaryDirectory() as tmp:
+            path = Path(tmp) / "config.yaml"
+            path.write_text(config_yaml)
+            tr.call("log_artifact", run_id, str(path))
     return run_id
 
 
@@ -74,7 +83,9 @@ def update_parent(uri: str, parent_run_id: str, *, retries: int = 3, retry_wait_
     per seed, the latest (older duplicates, e.g. from ``resume=false`` reruns or the rerun of a killed
     seed, are tagged ``rawslam.superseded_by``); a KILLED seed counts as failed. Means over the surviving (``rawslam.status = ok``) seeds of every numeric
     summary metric, ``n_seeds``, ``n_failed``, ``n_ok``; parent ``rawslam.status`` is ``failed`` only when
-    every seed failed. The parent is set FINISHED. (MLflow cannot delete a metric: a mean that no longer
+    every seed failed. ``<metric>_std`` (sample std over the surviving seeds, when there are two or more) sits beside each
+    mean. The parent
+    is set FINISHED, or FAILED when every seed failed (its description says why). (MLflow cannot delete a metric: a mean that no longer
     has a surviving seed keeps its earlier value; ``n_ok`` tells.)
     """
     from mlflow.entities import Metric, RunTag
@@ -104,8 +115,10 @@ def update_parent(uri: str, parent_run_id: str, *, retries: int = 3, retry_wait_
             if _is_summary_metric(key) and value is not None and math.isfinite(value):
                 sums.setdefault(key, []).append(float(value))
     means = {k: sum(v) / len(v) for k, v in sums.items()}
+    # spread across surviving seeds (sample std), beside each mean; one seed has no spread to log
+    stds = {f"{k}_std": statistics.stdev(v) for k, v in sums.items() if len(v) > 1}
     summary = {"parent_run_id": parent_run_id, "n_seeds": len(latest), "n_failed": len(failed),
-               "n_ok": len(ok), "metrics": means,
+               "n_ok": len(ok), "metrics": means, "std": stds,
                "seeds": {s: latest[s].info.run_id for s in sorted(latest, key=seed_key)},
                "failed_seeds": sorted(failed, key=seed_key), "status": None}
     if not latest:
@@ -113,7 +126,7 @@ def update_parent(uri: str, parent_run_id: str, *, retries: int = 3, retry_wait_
     summary["status"] = "failed" if not ok else "ok"
 
     now = int(time.time() * 1000)
-    metrics = [Metric(k, v, now, 0) for k, v in sorted(means.items())]
+    metrics = [Metric(k, natural_precision(k, v), now, 0) for k, v in sorted({**means, **stds}.items())]
     metrics += [Metric(k, float(summary[k]), now, 0) for k in ("n_seeds", "n_failed", "n_ok")]
     for chunk in chunks(metrics, MAX_METRICS_PER_BATCH):
         tr.call("log_batch", parent_run_id, metrics=chunk)
@@ -122,11 +135,14 @@ def update_parent(uri: str, parent_run_id: str, *, retries: int = 3, retry_wait_
         reasons = "; ".join(f"seed {s}: {failed[s].data.tags.get(TAG_REASON, 'unknown')}"
                             for s in summary["failed_seeds"])
         tags[TAG_REASON] = clip_text(f"all {len(failed)} seeds failed: {reasons}", MAX_TAG_LEN)[0]
-    elif TAG_REASON in parent.data.tags:  # an earlier update saw every seed fail; no longer true
-        tr.call("delete_tag", parent_run_id, TAG_REASON)
+        tags[TAG_DESCRIPTION] = tags[TAG_REASON]
+    else:
+        for stale in (TAG_REASON, TAG_DESCRIPTION):  # an earlier update saw every seed fail; no longer true
+            if stale in parent.data.tags:
+                tr.call("delete_tag", parent_run_id, stale)
     lpips = {r.data.tags.get(TAG_LPIPS_UNAVAILABLE) for r in ok.values()}
     if len(lpips) == 1 and None not in lpips:
         tags[TAG_LPIPS_UNAVAILABLE] = lpips.pop()
     tr.call("log_batch", parent_run_id, tags=[RunTag(k, v) for k, v in tags.items()])
-    tr.call("set_terminated", parent_run_id, "FINISHED")
+    tr.call("set_terminated", parent_run_id, "FAILED" if not ok else "FINISHED")
     return summary

@@ -1,7 +1,8 @@
 """Seed runs: one seed dir logged as one MLflow seed run (idempotent), and the resume lookup.
 
-A seed run is FINISHED once its record is complete, for ``rawslam.status`` ok *and* failed; a run left
-RUNNING was interrupted while being logged and does not count.
+A seed run is complete once logged to the end: FINISHED for ``rawslam.status`` ok, FAILED for failed (its
+reason in the run description), KILLED for a seed process that died (rerun on resume); a run left RUNNING was
+interrupted while being logged and does not count.
 """
 from __future__ import annotations
 
@@ -17,8 +18,26 @@ from rawslam_exp.records.mlflow_client import (RecordError, SeedDirIncomplete, T
                                                error_code, find_experiment, get_or_create_experiment, quote,
                                                sync_hint, tracker_for)
 from rawslam_exp.records.tags import (TAG_ROLE, TAG_STATUS, TAG_REASON, TAG_HASH, TAG_SUPERSEDED_BY, TAG_NONFINITE,
-                                      TAG_TRUNCATED, TAG_PARENT, ROLE_SEED, STEP_PREFIX, SYSTEM_PREFIX,
+                                      TAG_TRUNCATED, TAG_PARENT, TAG_DESCRIPTION, ROLE_SEED, STEP_PREFIX, SYSTEM_PREFIX,
                                       MAX_PARAMS_TAGS_PER_BATCH, MAX_METRICS_PER_BATCH, MAX_PARAM_LEN, MAX_TAG_LEN)
+
+
+#: decimals a summary metric is logged with, by name (what its measurement can resolve): 1e-4 cm of ATE or
+#: depth error, 1e-3 dB of PSNR, 1e-5 of SSIM/LPIPS, 1e-3 fps or s. Others keep 6 significant digits.
+_DECIMALS = (("_cm", 4), ("_cm_std", 4), ("psnr", 3), ("ssim", 5), ("lpips", 5), ("fps", 3), ("_s", 3))
+
+
+def natural_precision(key: str, value: float) -> float:
+    """``value`` rounded for display in the MLflow UI (no 16-digit ATE); the run dir's metrics.json keeps
+    every digit."""
+    value = float(value)
+    if not math.isfinite(value) or value == 0.0:
+        return value
+    base = key[:-4] if key.endswith("_std") else key
+    for marker, decimals in _DECIMALS:
+        if base.endswith(marker) or base.startswith(marker):
+            return round(value, decimals)
+    return float(f"{value:.6g}")
 
 
 def _ms(iso: str | None) -> int | None:
@@ -97,10 +116,23 @@ _MLFLOW_STATUSES = ("FINISHED", "KILLED", "FAILED")
 
 
 def infer_mlflow_status(status: Mapping[str, Any]) -> str:
-    """FINISHED for a complete verdict (ok, or failed by the rule); KILLED for a seed process that died."""
-    if status.get("status") == "failed" and KILLED_REASON.match(str(status.get("reason") or "")):
-        return "KILLED"
+    """FINISHED for an ok verdict; FAILED for a failed one (a crash, an early stop, failure by the rule): a
+    complete record all the same; KILLED for a seed process that died (resume reruns it)."""
+    if status.get("status") == "failed":
+        return "KILLED" if KILLED_REASON.match(str(status.get("reason") or "")) else "FAILED"
     return "FINISHED"
+
+
+def run_label(params: Mapping[str, Any]) -> str:
+    """``<method label> · <scene>``: the name of a configuration's parent run (seed runs add `` · seed <s>``)."""
+    return " · ".join(str(params[k]) for k in ("method", "scene") if params.get(k)) or "config"
+
+
+def run_description(status: Mapping[str, Any]) -> str | None:
+    """The run's description in the MLflow UI: why it failed (None for an ok run)."""
+    if status.get("status") != "failed":
+        return None
+    return f"failed: {status.get('reason') or 'unknown'}"
 
 
 def is_complete_record(run) -> bool:
@@ -115,8 +147,9 @@ def log_seed_dir(seed_dir: str | Path, *, uri: str | None = None, experiment: st
 
     Already logged (status.json's ``mlflow_run_id`` is in this store and terminal): nothing is sent. A run left RUNNING by an interrupted earlier attempt is marked KILLED and tagged
     ``rawslam.superseded_by``; a new run is logged. ``uri`` / ``experiment`` default to status.json's.
-    ``mlflow_status`` (the status the finished record gets): FINISHED for ok and failed-by-the-rule seeds,
-    KILLED for a seed process that died (resume reruns it); default ``infer_mlflow_status``.
+    ``mlflow_status`` (the status the finished record gets): FINISHED for ok seeds, FAILED for failed ones
+    (crash, early stop, the rule), KILLED for a seed process that died (resume reruns it); default
+    ``infer_mlflow_status``. A failed run's reason is its description.
     Raises ``TrackingUnavailable`` when the store stays unreachable, ``SeedDirIncomplete`` for a dir still
     ``running``, ``RecordError`` for anything else MLflow refuses.
     """
@@ -164,7 +197,7 @@ def _log_seed_dir(tr: Tracker, seed_dir: Path, status: dict, experiment: str,
     metrics, nonfinite = {}, []
     for key, value in raw_metrics.items():
         if rundir.is_finite_number(value):
-            metrics[key] = float(value)
+            metrics[key] = natural_precision(key, value)
         else:  # absent rather than a NaN placeholder (contract); the tag says which
             nonfinite.append(key)
     if nonfinite:
@@ -178,12 +211,15 @@ def _log_seed_dir(tr: Tracker, seed_dir: Path, status: dict, experiment: str,
         truncated += [f"tags.{key}"] if cut else []
     if truncated:
         tags[TAG_TRUNCATED] = ",".join(truncated)[:MAX_TAG_LEN]
+    description = run_description(status)
+    if description:
+        tags[TAG_DESCRIPTION] = clip_text(description, MAX_TAG_LEN)[0]
 
     exp_id = get_or_create_experiment(tr, experiment)
     seed = status.get("seed")
+    name = f"{run_label(params)} · seed {seed}" if seed is not None else f"{run_label(params)} · {seed_dir.name}"
     run = tr.call("create_run", exp_id, start_time=_ms(status.get("started")),
-                  tags={TAG_ROLE: ROLE_SEED, TAG_HASH: tags.get(TAG_HASH, "")},
-                  run_name=f"seed_{seed}" if seed is not None else seed_dir.name)
+                  tags={TAG_ROLE: ROLE_SEED, TAG_HASH: tags.get(TAG_HASH, "")}, run_name=name)
     run_id = run.info.run_id
     if old is not None:  # an interrupted earlier attempt: keep it, but out of the way
         tr.call("set_tag", old_id, TAG_SUPERSEDED_BY, run_id)
@@ -208,16 +244,21 @@ def _log_seed_dir(tr: Tracker, seed_dir: Path, status: dict, experiment: str,
 
 
 def find_finished_seed(uri: str, experiment: str, config_hash: str, seed: int, *, retries: int = 3,
-                       retry_wait_s: float = 1.0) -> str | None:
-    """Resume lookup: the latest FINISHED seed run with this hash and seed (``rawslam.status`` ok or failed
-    both count), or None. RUNNING, KILLED and FAILED MLflow runs never count."""
+                       retry_wait_s: float = 1.0, with_status: bool = False):
+    """Resume lookup: the latest complete record of this hash and seed, or None. Complete: MLflow status
+    FINISHED or FAILED with ``rawslam.status`` ok or failed (a failed verdict is a result, so resume does not
+    rerun it). RUNNING (interrupted while logging) and KILLED (the process died) never count. With
+    ``with_status``: ``(run_id, rawslam.status)``."""
     tr = tracker_for(uri, retries, retry_wait_s)
     exp_id = find_experiment(tr, experiment)
     if exp_id is None:
         return None
     runs = tr.call("search_runs", [exp_id],
                    f"tags.`{TAG_HASH}` = {quote(config_hash)} and tags.`{TAG_ROLE}` = {quote(ROLE_SEED)} "
-                   f"and params.seed = {quote(int(seed))} and attributes.status = 'FINISHED'",
+                   f"and params.seed = {quote(int(seed))} and attributes.status != 'RUNNING'",
                    max_results=50, order_by=["attributes.start_time DESC"])
-    runs = [r for r in runs if TAG_SUPERSEDED_BY not in r.data.tags]
-    return runs[0].info.run_id if runs else None
+    runs = [r for r in runs if TAG_SUPERSEDED_BY not in r.data.tags and r.info.status in ("FINISHED", "FAILED")
+            and r.data.tags.get(TAG_STATUS) in ("ok", "failed")]
+    if not runs:
+        return None
+    return (runs[0].info.run_id, runs[0].data.tags[TAG_STATUS]) if with_status else runs[0].info.run_id

@@ -18,6 +18,9 @@ TAG_NONFINITE = "rawslam.nonfinite_metrics"  # seed: metrics.json keys dropped a
 TAG_TRUNCATED = "rawslam.truncated"  # params/tags shortened to MLflow's length limits
 TAG_SOURCE = "rawslam.source"  # "outside" for log_outside_run
 TAG_PARENT = "mlflow.parentRunId"
+TAG_DESCRIPTION = "mlflow.note.content"  # the run description in the MLflow UI (why a run failed)
+TAG_SWEEP_ID = "rawslam.sweep_id"  # one launch of a multirun (rawslam.sweep names the sweep definition)
+TAG_OVERRIDES = "rawslam.overrides"  # the job's command-line overrides, a JSON list
 
 ROLE_SEED = "seed"
 ROLE_CONFIG = "config"

@@ -1,6 +1,10 @@
 """``python -m rawslam_exp.report TABLE [--tracking-uri URI] [--experiment NAME] [--sweep NAME] [--out DIR]
 [--format tex,md,csv] [--ate ate_rmse_cm|ate_rmse_kf_cm|ate_mean_cm] [--compare-published] [--data-root DIR]``
 
+``python -m rawslam_exp.report sweep [--sweep-id ID | --latest] [--experiment NAME] [--out DIR]
+[--tracking-uri URI]``: the sweep table of one multirun launch (``DIR/sweep.{csv,md,tex,png}``, default
+``reports/out/sweeps/<sweep id>/``), the same files the multirun wrote at its end.
+
 TABLE: main, tum, across_models, ablation, ate_per_scene, render_per_scene, ablation_per_scene, mlp, dataset,
 stressors, stressors_per_scene, synthetic_ablation, synthetic_ablation_per_scene, gt_mapping, all (every table),
 figures (trajectory overlays, exposure-sweep grid, LDR/HDR histograms as PNG), synthetic_study (issue 9: the
@@ -19,12 +23,16 @@ from rawslam_exp.report.spec import ATE_METRICS, TABLES, SpecError
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m rawslam_exp.report",
                                 description="Regenerate the paper's tables (and figures) from MLflow seed runs.")
-    p.add_argument("table", choices=[*TABLES, "all", "figures", "synthetic_study"], metavar="TABLE",
-                   help=f"one of {', '.join(TABLES)}, all, figures, synthetic_study")
+    p.add_argument("table", choices=[*TABLES, "all", "figures", "synthetic_study", "sweep"], metavar="TABLE",
+                   help=f"one of {', '.join(TABLES)}, all, figures, synthetic_study, sweep")
     p.add_argument("--tracking-uri", default=DEFAULT_URI, help=f"MLflow tracking URI (default {DEFAULT_URI})")
     p.add_argument("--experiment", default=DEFAULT_EXPERIMENT, help=f"experiment name (default {DEFAULT_EXPERIMENT})")
     p.add_argument("--sweep", default=None, help="only seed runs tagged rawslam.sweep = NAME (default: every one)")
-    p.add_argument("--out", default=str(DEFAULT_OUT), help=f"output folder (default {DEFAULT_OUT}/)")
+    p.add_argument("--out", default=None, help=f"output folder (default {DEFAULT_OUT}/; sweep: "
+                                                f"{DEFAULT_OUT}/sweeps/<sweep id>/)")
+    which = p.add_mutually_exclusive_group()
+    which.add_argument("--sweep-id", default=None, help="sweep: the launch's rawslam.sweep_id")
+    which.add_argument("--latest", action="store_true", help="sweep: the latest launch in the experiment (default)")
     p.add_argument("--format", default=",".join(FORMATS), help="comma-separated subset of tex,md,csv")
     p.add_argument("--ate", default="ate_rmse_cm", choices=ATE_METRICS, help="which ATE the ATE columns show")
     p.add_argument("--compare-published", action="store_true",
@@ -42,21 +50,33 @@ def main(argv: list[str] | None = None) -> int:
 
     args = parser().parse_args(argv)
     formats = [f.strip() for f in args.format.split(",") if f.strip()]
+    if args.table != "sweep" and (args.sweep_id or args.latest):
+        print(f"report {args.table}: --sweep-id/--latest belong to `report sweep`", file=sys.stderr)
+        return 2
     try:
-        if args.table == "synthetic_study":
+        if args.table == "sweep":
+            from rawslam_exp.report.sweep import sweep_from_store, to_markdown, write_sweep
+
+            table, _ = sweep_from_store(args.tracking_uri, args.experiment, args.sweep_id)
+            out = args.out or str(DEFAULT_OUT / "sweeps" / table.sweep_id)
+            written = {"sweep": write_sweep(table, out)}
+            print(to_markdown(table))
+        elif args.table == "synthetic_study":
             from rawslam_exp.report.study import build_synthetic_study
 
             written = {"synthetic_study": build_synthetic_study(
                 uri=args.tracking_uri, experiment=args.experiment, diagnose_experiment=args.diagnose_experiment,
-                out=args.out, formats=formats)}
+                out=args.out or str(DEFAULT_OUT), formats=formats)}
         elif args.table == "figures":
             from rawslam_exp.report.report_figures import build_figures
 
             written = {"figures": build_figures(uri=args.tracking_uri, experiment=args.experiment, sweep=args.sweep,
-                                                out=args.out, data_root=args.data_root)}
+                                                out=args.out or str(DEFAULT_OUT),
+                                                data_root=args.data_root)}
         else:
             written = run_tables([args.table], uri=args.tracking_uri, experiment=args.experiment, sweep=args.sweep,
-                                 out=args.out, formats=formats, ate=args.ate, compare=args.compare_published,
+                                 out=args.out or str(DEFAULT_OUT), formats=formats, ate=args.ate,
+                                 compare=args.compare_published,
                                  data_root=args.data_root)
     except (ReportError, SpecError) as exc:
         print(f"report {args.table}: {exc}", file=sys.stderr)  # plain: one unwrapped line

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
-from rawslam_exp.report.load import match_runs
+from rawslam_exp.report.load import match_runs, with_current_names
 from rawslam_exp.report.spec import Block, Metric, Row, TableSpec
 
 OK, FAIL, MISSING = "ok", "FAIL", "missing"
@@ -19,7 +19,7 @@ OK, FAIL, MISSING = "ok", "FAIL", "missing"
 #: variant of a synthetic preset keeps the preset's name, and a GT-pose run has no tracking. A table includes
 #: such runs only when its spec matches on the param (stressors.yaml, gt_mapping.yaml); runs that predate a
 #: param (not recorded) count as its default.
-DEFAULT_PARAMS = {"scene.synth": "defaults", "backbone.tracking.use_gt_poses": "false"}
+DEFAULT_PARAMS = {"cfg.scene.synth": "defaults", "cfg.backbone.tracking.use_gt_poses": "false"}
 
 
 @dataclass
@@ -143,6 +143,9 @@ def _rank(entries: list[Entry], metrics: dict[str, Metric], scenes: list[str]) -
         if e.row.rank:
             groups.setdefault((e.block.name, e.row.group, e.palette), []).append(e)
     for members in groups.values():
+        configs = {h for e in members if "config_hash" in e.runs for h in e.runs["config_hash"].dropna()}
+        if len(configs) <= 1:  # one configuration: nothing to rank it against (no lone bold "first")
+            continue
         cols = sorted({c for e in members for c in e.columns})
         for m in cols:
             met = metrics[m]
@@ -167,6 +170,7 @@ def _spec_params(spec: TableSpec) -> set[str]:
 def default_runs(spec: TableSpec, runs: pd.DataFrame) -> pd.DataFrame:
     """``runs`` without those whose ``DEFAULT_PARAMS`` differ from the default, unless the spec matches on them."""
     named = _spec_params(spec)
+    runs = with_current_names(runs)
     for param, default in DEFAULT_PARAMS.items():
         if param in named or param not in runs.columns:
             continue

@@ -46,6 +46,8 @@ def build_table(name: str, runs: pd.DataFrame, *, ate: str = "ate_rmse_cm", comp
 def write_table(res: TableResult, out_dir: Path | str, formats: Iterable[str] = FORMATS,
                 compare: bool = False) -> list[Path]:
     out_dir = Path(out_dir)
+    if not any(e.n_runs for e in res.entries):  # no run matches any row: an empty table is not written
+        return []
     out_dir.mkdir(parents=True, exist_ok=True)
     name, written = res.spec.name, []
     writers = {"tex": render.to_latex, "md": render.to_markdown, "csv": render.to_csv}

@@ -14,6 +14,9 @@ CONTRACT_PARAMS = ("backbone", "dataset", "scene", "bitdepth", "loss", "param", 
                    "method", "config_hash")
 # FINISHED records, and KILLED ones (a seed killed by a signal is recorded failed and KILLED so resume reruns it;
 # until then it counts as a failed run). A RUNNING record was interrupted while being logged.
+#: params recorded under another name before the composed config moved under ``cfg.`` (older stores read alike)
+LEGACY_PARAMS = {"scene.synth": "cfg.scene.synth",
+                 "backbone.tracking.use_gt_poses": "cfg.backbone.tracking.use_gt_poses"}
 SEED_FILTER = "tags.`rawslam.role` = 'seed' and attributes.status != 'RUNNING'"
 
 
@@ -40,13 +43,54 @@ def client_for(uri: str):
     return MlflowClient(tracking_uri=uri)
 
 
+#: where ``debug=smoke`` runs are recorded (conf/debug/smoke.yaml)
+DEBUG_EXPERIMENT = "rawslam-debug"
+
+
 def experiment_id(client, uri: str, experiment: str) -> str:
     exp = client.get_experiment_by_name(experiment)
     if exp is None or exp.lifecycle_stage == "deleted":
         names = [e.name for e in client.search_experiments()]
+        hint = ""
+        if DEBUG_EXPERIMENT in names and experiment != DEBUG_EXPERIMENT:
+            hint = (f"; debug=smoke runs are recorded in {DEBUG_EXPERIMENT!r}: pass "
+                    f"--experiment {DEBUG_EXPERIMENT}")
         raise ReportError(f"experiment {experiment!r} not found at {uri} (experiments there: "
-                          f"{', '.join(names) or 'none'})")
+                          f"{', '.join(names) or 'none'}){hint}")
     return exp.experiment_id
+
+
+def runs_frame(runs) -> pd.DataFrame:
+    """MLflow runs → a DataFrame in ``mlflow.search_runs`` layout: ``run_id, experiment_id, status, start_time,
+    end_time, artifact_uri, metrics.<k>, params.<k>, tags.<k>`` (so a CSV export of that layout reads alike)."""
+    records = []
+    for run in runs:
+        rec = {"run_id": run.info.run_id, "experiment_id": run.info.experiment_id, "status": run.info.status,
+               "start_time": run.info.start_time or 0, "end_time": run.info.end_time,
+               "artifact_uri": run.info.artifact_uri}
+        rec.update({f"metrics.{k}": float(v) for k, v in run.data.metrics.items()})
+        rec.update({f"params.{k}": v for k, v in run.data.params.items()})
+        rec.update({f"tags.{k}": v for k, v in run.data.tags.items()})
+        records.append(rec)
+    df = pd.DataFrame.from_records(records)
+    for col in ("run_id", "status", "start_time"):
+        if col not in df.columns:
+            df[col] = pd.Series(dtype=object)
+    return df
+
+
+def search_seed_runs(uri: str, experiment: str, extra_filter: str = "") -> pd.DataFrame:
+    """Every seed run of ``experiment`` (one extra filter clause optional) in ``mlflow.search_runs`` layout."""
+    client = client_for(uri)
+    exp_id = experiment_id(client, uri, experiment)
+    filt = "tags.`rawslam.role` = 'seed'" + (f" and {extra_filter}" if extra_filter else "")
+    runs, token = [], None
+    while True:
+        page = client.search_runs([exp_id], filter_string=filt, max_results=1000, page_token=token)
+        runs.extend(page)
+        token = page.token
+        if not token:
+            return runs_frame(runs)
 
 
 def _norm(value: str | None) -> str | None:
@@ -90,6 +134,7 @@ def load_seed_runs(uri: str, experiment: str, sweep: str | None = None) -> pd.Da
                 rec[k] = float(v)
         records.append(rec)
     df = pd.DataFrame.from_records(records)
+    df = with_current_names(df)
     for col in ("run_id", "status", "sweep", "start_time", *CONTRACT_PARAMS):
         if col not in df.columns:
             df[col] = pd.Series(dtype=object)
@@ -101,8 +146,20 @@ def load_seed_runs(uri: str, experiment: str, sweep: str | None = None) -> pd.Da
     return df.reset_index(drop=True)
 
 
+def with_current_names(df: pd.DataFrame) -> pd.DataFrame:
+    """``df`` with the params of ``LEGACY_PARAMS`` also under their current ``cfg.`` names."""
+    missing = [(old, new) for old, new in LEGACY_PARAMS.items() if old in df.columns]
+    if not missing:
+        return df
+    df = df.copy()
+    for old, new in missing:
+        df[new] = df[new].fillna(df[old]) if new in df.columns else df[old]
+    return df
+
+
 def match_runs(df: pd.DataFrame, match: dict[str, str]) -> pd.DataFrame:
     """Runs whose recorded params equal every ``match`` item (a missing param never matches)."""
+    df = with_current_names(df)
     mask = pd.Series(True, index=df.index)
     for k, v in match.items():
         if k not in df.columns:

@@ -295,7 +295,7 @@ def generate_scene(preset: "str | SynthParams", out_dir, *, frames: int | None =
             if multiprocessing.current_process().daemon:
                 workers = 1  # a daemonic worker (e.g. a multiprocessing.Pool job) may not start processes
             t0 = time.perf_counter()
-            report = extract_scene(tmp, workers=workers, progress=progress)
+            report = extract_scene(tmp, workers=workers, progress=progress, label=out_dir.name)  # not the tmp name
             if not report.ok:
                 problems = (report.errors + report.problems)[:5]
                 raise RuntimeError(f"{out_dir}: extraction of the generated scene failed: " + "; ".join(problems))
