@@ -79,9 +79,9 @@ def seed_dirs(root: Path) -> dict[int, list[Path]]:
     return out
 
 
-def _check(proc, what):
+def _check(proc, what, expected_rc=0):
     out = proc.stdout + proc.stderr
-    assert proc.returncode == 0, f"{what} exited {proc.returncode}:\n{out[-4000:]}"
+    assert proc.returncode == expected_rc, f"{what} exited {proc.returncode}:\n{out[-4000:]}"
     return out
 
 
@@ -97,7 +97,8 @@ def fault_sweep(request, tmp_path_factory):
     env = clean_env(RAWSLAM_SYNTH_ROOT=str(synth), GIT_DIR=str(tmp / "no-git"))
     first = run_cli(sweep_args(tmp, launcher, list(CASES), "+hydra.callbacks.rawslam.create_experiment=false"),
                     cwd=tmp, env=env, timeout=900)
-    state = {"tmp": tmp, "launcher": launcher, "synth": synth, "first_out": _check(first, "fault sweep"),
+    # issue 18: every job runs, then the launch exits 1 because seeds crashed (the exception and the kill)
+    state = {"tmp": tmp, "launcher": launcher, "synth": synth, "first_out": _check(first, "fault sweep", 1),
              "after_sweep": seed_records(tmp / "mlflow.db"), "dirs_after_sweep": seed_dirs(tmp)}
     sync = run_cli([str(tmp / "multirun"), "--retries", "1", "--retry-wait", "0.2"], cwd=tmp, env=env,
                    module="rawslam_exp.sync", timeout=300)
@@ -125,6 +126,17 @@ def test_sweep_finishes_with_one_seed_dir_per_case_and_nothing_lost(fault_sweep)
     assert ok["torch_threads"] == 1  # the preset's env_set reached the seed process
     assert fault_sweep["sync_rc"] == 0, fault_sweep["sync_out"]
     assert sorted(r["seed"] for r in fault_sweep["after_sync"]) == [0, 1, 2, 3, 4]
+
+
+def test_the_fault_sweep_lists_its_crashed_seeds_and_writes_its_table(fault_sweep):
+    out = fault_sweep["first_out"]
+    assert "2 seed(s) crashed" in out and "injected fault" in out and "killed by signal 9" in out
+    import pandas as pd
+
+    table = next((fault_sweep["tmp"] / "multirun").glob("*/sweep.csv"))  # every job agreed on the sweep id
+    rows = pd.read_csv(table)
+    assert len(rows) == len(CASES) - 1  # one row per job; server_down's seed was not logged during the sweep
+    assert "case" in rows.columns and int(rows["n_failed"].sum()) == 3  # exception, kill, nan_map
 
 
 def test_backbone_exception_is_a_failed_record(fault_sweep):

@@ -42,3 +42,13 @@ def test_sync_log_bad_param_is_one_line(tmp_path, capsys):
     assert rc == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "missing.txt" in err[0]
+
+
+def test_sync_takes_tracking_uri_like_report_and_keeps_uri_as_an_alias():
+    from rawslam_exp.sync import build_log_parser, build_parser
+
+    for flag in ("--tracking-uri", "--uri"):
+        assert build_parser().parse_args(["runs", flag, "sqlite:///x.db"]).tracking_uri == "sqlite:///x.db"
+        args = build_log_parser().parse_args(["--est", "e", "--scene", "s", "--backbone", "b", "--dataset", "tum",
+                                              "--bitdepth", "8", flag, "sqlite:///y.db"])
+        assert args.tracking_uri == "sqlite:///y.db"

@@ -1,4 +1,4 @@
-"""The sweep table: one row per configuration of one multirun launch (``rawslam.sweep_id``), a column per
+"""The sweep table: one row per configuration (job) of one multirun launch (``rawslam.sweep_id``), a column per
 override key the launch varied, the headline metrics as mean ± std over the surviving seeds.
 
 ``python -m rawslam_exp.report sweep [--sweep-id ID | --latest]`` and the Hydra callback at the end of a
@@ -94,7 +94,10 @@ def build_sweep(runs: pd.DataFrame, sweep_id: str, metrics_spec: dict | None = N
     df = seed_records(runs, sweep_id)
     if df.empty:
         return SweepTable(sweep_id, pd.DataFrame(), [], [])
-    groups = [g for _, g in df.groupby(_col(df, "params.config_hash").astype(str), sort=False)]
+    # one row per job: its configuration and its overrides (jobs that differ only in what config_hash leaves
+    # out, e.g. fault=…, stay apart)
+    job = _col(df, "params.config_hash").astype(str) + "|" + _col(df, "tags.rawslam.overrides").fillna("").astype(str)
+    groups = [g for _, g in df.groupby(job, sort=False)]
     choices = []
     for g in groups:
         first = g.sort_values("start_time").iloc[0]
