@@ -267,7 +267,9 @@ def run_job(cfg: DictConfig, *, job_dir: str | Path | None = None, progress: boo
     else:
         console.print(f"job {hydra.job_num}: {' '.join(hydra.overrides) or '(no overrides)'}")
     log.info("job %s: overrides %s", hydra.job_num, " ".join(hydra.overrides) or "(none)")
-    job_dir = Path(job_dir) if job_dir is not None else (hydra.output_dir or Path("outputs") / time.strftime("%Y%m%d-%H%M%S"))
+    if job_dir is None:
+        job_dir = hydra.output_dir or Path("outputs") / time.strftime("%Y%m%d-%H%M%S")
+    job_dir = Path(job_dir)
     job_dir.mkdir(parents=True, exist_ok=True)
 
     scene = open_configured_scene(cfg)  # validates the frames and generates a synthetic scene once, here

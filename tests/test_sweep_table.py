@@ -61,7 +61,7 @@ def test_sweep_table_rows_columns_spread_and_best():
                                                 ("reinhard", "log")]
     r = f.set_index(["loss", "param"])
     assert r.loc[("l1", "linear"), "ate_rmse_cm"] == pytest.approx(1.2)  # the other sweep's 99 is not in it
-    assert r.loc[("l1", "log"), "ate_rmse_cm"] == pytest.approx(0.9)  # the superseded 50 is not in it
+    assert r.loc[("l1", "log"), "ate_rmse_cm"] == pytest.approx(0.9)  # the older record of seed 0 is not in it
     assert r.loc[("l1", "linear"), "ate_rmse_cm_std"] == pytest.approx(np.std([1.0, 1.2, 1.4], ddof=1))
     assert (r.loc[("reinhard", "log"), "n_ok"], r.loc[("reinhard", "log"), "n_failed"]) == (2, 1)
     assert r.loc[("reinhard", "log"), "ate_rmse_cm"] == pytest.approx(0.6)  # surviving seeds only
@@ -197,8 +197,8 @@ def test_smoke_multirun_writes_the_sweep_table_and_report_sweep_rebuilds_it(tmp_
                                                        ("reinhard", "log")}
     assert (table["n_ok"] == 2).all() and table["ate_rmse_cm"].notna().all()
     assert table["ate_rmse_cm_std"].notna().all()
-    assert set(table["method"]) == {"ours_hdr+loss=l1+param=linear", "ours_hdr+loss=l1",
-                                    "ours_hdr+param=linear", "ours_hdr"}
+    base = "ours_hdr+backbone=static"  # the preset with its backbone switched (the smoke test's fast backbone)
+    assert set(table["method"]) == {f"{base}+loss=l1+param=linear", f"{base}+loss=l1", f"{base}+param=linear", base}
     assert (sweep_dir / "sweep.png").is_file() and "| loss" in (sweep_dir / "sweep.md").read_text()
     assert "| loss" in res.stderr  # printed at the end
     logs = list(sweep_dir.glob("*/__main__.log"))
@@ -224,9 +224,9 @@ def test_crashed_seeds_fail_the_run_and_resume_keeps_the_failed_record(tmp_path)
     seeds = client.search_runs([exp.experiment_id], "tags.`rawslam.role` = 'seed'")
     assert len(seeds) == 2 and {r.info.status for r in seeds} == {"FAILED"}
     assert all("injected fault" in r.data.tags["mlflow.note.content"] for r in seeds)
-    assert all(r.info.run_name.startswith("ours_hdr · standard · seed ") for r in seeds)
+    assert sorted(r.info.run_name for r in seeds) == [f"ours_hdr+backbone=static · standard · seed {s}" for s in (0, 1)]
     parent = client.get_run(seeds[0].data.tags["mlflow.parentRunId"])
-    assert parent.info.status == "FAILED" and parent.info.run_name == "ours_hdr · standard"
+    assert parent.info.status == "FAILED" and parent.info.run_name == "ours_hdr+backbone=static · standard"
     # resume: the complete failed records are done (fault is not part of the configuration)
     again = _cli([*SMOKE], tmp_path)
     assert again.returncode == 0, again.stderr[-3000:]
@@ -236,9 +236,12 @@ def test_crashed_seeds_fail_the_run_and_resume_keeps_the_failed_record(tmp_path)
 
 @pytest.mark.slow
 def test_multirun_finishes_every_job_then_exits_non_zero_listing_the_crashes(tmp_path):
-    res = _cli(["-m", "fault=none,backbone_exception", *SMOKE[:-2], "seeds=[0]", "hydra.sweep.dir=multirun/f"],
-               tmp_path)
+    # resume=false: fault is not part of config_hash, so the second job would find the first job's record
+    res = _cli(["-m", "fault=none,backbone_exception", *SMOKE[:-2], "seeds=[0]", "resume=false",
+                "hydra.sweep.dir=multirun/f"], tmp_path)
     assert res.returncode == 1, res.stderr[-3000:]
     assert "1 seed(s) crashed" in res.stderr and "injected fault" in res.stderr
     summaries = sorted((tmp_path / "multirun" / "f").glob("*/job_summary.json"))
     assert len(summaries) == 2  # both jobs ran
+    table = pd.read_csv(tmp_path / "multirun" / "f" / "sweep.csv")  # one row per job, the crash counted
+    assert list(table["fault"]) == ["backbone_exception", "none"] and list(table["n_failed"]) == [1, 0]

@@ -13,7 +13,8 @@ from rawslam_exp.records.mlflow_client import (chunks, clip_text, get_or_create_
                                                tracker_for)
 from rawslam_exp.records.seed_log import is_complete_record, natural_precision, run_label
 from rawslam_exp.records.tags import (TAG_ROLE, TAG_STATUS, TAG_REASON, TAG_HASH, TAG_LPIPS_UNAVAILABLE,
-                                      TAG_FAILED_SEEDS, TAG_SUPERSEDED_BY, TAG_NONFINITE, TAG_TRUNCATED, TAG_PARENT, TAG_DESCRIPTION,
+                                      TAG_FAILED_SEEDS, TAG_SUPERSEDED_BY, TAG_NONFINITE, TAG_TRUNCATED, TAG_PARENT,
+                                      TAG_DESCRIPTION,
                                       ROLE_SEED, ROLE_CONFIG, STEP_PREFIX, SYSTEM_PREFIX, MAX_PARAMS_TAGS_PER_BATCH,
                                       MAX_METRICS_PER_BATCH, MAX_PARAM_LEN, MAX_TAG_LEN)
 
@@ -79,14 +80,14 @@ def _is_summary_metric(key: str) -> bool:
 def update_parent(uri: str, parent_run_id: str, *, retries: int = 3, retry_wait_s: float = 1.0) -> dict:
     """Recompute a parent from its complete seed children and return the summary.
 
-    Complete: terminal (FINISHED, or KILLED for a seed process that died) and not superseded. One record
-    per seed, the latest (older duplicates, e.g. from ``resume=false`` reruns or the rerun of a killed
-    seed, are tagged ``rawslam.superseded_by``); a KILLED seed counts as failed. Means over the surviving (``rawslam.status = ok``) seeds of every numeric
-    summary metric, ``n_seeds``, ``n_failed``, ``n_ok``; parent ``rawslam.status`` is ``failed`` only when
-    every seed failed. ``<metric>_std`` (sample std over the surviving seeds, when there are two or more) sits beside each
-    mean. The parent
-    is set FINISHED, or FAILED when every seed failed (its description says why). (MLflow cannot delete a metric: a mean that no longer
-    has a surviving seed keeps its earlier value; ``n_ok`` tells.)
+    Complete: terminal (FINISHED or FAILED; KILLED for a seed process that died) and not superseded. One record
+    per seed, the latest (older duplicates, e.g. from ``resume=false`` reruns or the rerun of a killed seed, are
+    tagged ``rawslam.superseded_by``); a KILLED seed counts as failed. Means over the surviving
+    (``rawslam.status = ok``) seeds of every numeric summary metric, ``<metric>_std`` beside each (sample std,
+    when two or more survived), ``n_seeds``, ``n_failed``, ``n_ok``; parent ``rawslam.status`` is ``failed``
+    only when every seed failed. The parent is set FINISHED, or FAILED when every seed failed (its description
+    says why). (MLflow cannot delete a metric: a mean that no longer has a surviving seed keeps its earlier
+    value; ``n_ok`` tells.)
     """
     from mlflow.entities import Metric, RunTag
 

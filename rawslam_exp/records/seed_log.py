@@ -145,7 +145,8 @@ def log_seed_dir(seed_dir: str | Path, *, uri: str | None = None, experiment: st
                  retry_wait_s: float = 1.0) -> str:
     """Log one seed dir as a seed run (idempotent) and return its run id.
 
-    Already logged (status.json's ``mlflow_run_id`` is in this store and terminal): nothing is sent. A run left RUNNING by an interrupted earlier attempt is marked KILLED and tagged
+    Already logged (status.json's ``mlflow_run_id`` is in this store and terminal): nothing is sent. A run left
+    RUNNING by an interrupted earlier attempt is marked KILLED and tagged
     ``rawslam.superseded_by``; a new run is logged. ``uri`` / ``experiment`` default to status.json's.
     ``mlflow_status`` (the status the finished record gets): FINISHED for ok seeds, FAILED for failed ones
     (crash, early stop, the rule), KILLED for a seed process that died (resume reruns it); default

@@ -1,7 +1,8 @@
 """Report builders: every paper table regenerated from MLflow seed runs (issue 6).
 
 ``python -m rawslam_exp.report TABLE …`` (see ``__main__``) builds a table; ``rebuild_for_sweep(config)`` is what
-the Hydra ``on_multirun_end`` callback calls to rebuild the tables a sweep feeds. Table specifications are data
+the Hydra ``on_multirun_end`` callback (``callback.py``) calls to rebuild the tables a sweep feeds, after it wrote
+the launch's own sweep table (``sweep.py``). Table specifications are data
 in ``reports/*.yaml``; the paper's values in ``reports/published/*.csv``.
 """
 from __future__ import annotations

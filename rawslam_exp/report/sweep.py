@@ -48,19 +48,28 @@ def _col(df: pd.DataFrame, name: str) -> pd.Series:
     return df[name] if name in df.columns else pd.Series([None] * len(df), index=df.index, dtype=object)
 
 
+def _job_key(df: pd.DataFrame) -> pd.Series:
+    """A job: its configuration and its overrides (jobs that differ only in what config_hash leaves out, e.g.
+    ``fault=…``, stay apart)."""
+    return _col(df, "params.config_hash").astype(str) + "|" + _col(df, "tags.rawslam.overrides").fillna("").astype(str)
+
+
 def seed_records(runs: pd.DataFrame, sweep_id: str | None = None) -> pd.DataFrame:
-    """Complete seed records (not RUNNING, not superseded), the latest per (config_hash, seed), optionally of
-    one sweep id."""
+    """Complete seed records (not RUNNING), the latest per (job, seed): of one sweep id, or (None) every
+    record not superseded."""
     if runs.empty:
         return runs
     df = runs[_col(runs, "tags.rawslam.role").astype(str) == "seed"]
     df = df[_col(df, "status").astype(str) != "RUNNING"]
-    df = df[_col(df, "tags.rawslam.superseded_by").isna() | (_col(df, "tags.rawslam.superseded_by") == "")]
     if sweep_id is not None:
+        # Within one launch every job ran each seed once; "superseded" there only means that another job of the
+        # same config_hash (e.g. fault=… differs) logged the seed later, so it does not drop a record here.
         df = df[_col(df, "tags.rawslam.sweep_id").astype(str) == str(sweep_id)]
+    else:
+        df = df[_col(df, "tags.rawslam.superseded_by").isna() | (_col(df, "tags.rawslam.superseded_by") == "")]
     if df.empty:
         return df
-    key = _col(df, "params.config_hash").astype(str) + "/" + _col(df, "params.seed").astype(str)
+    key = _job_key(df) + "/" + _col(df, "params.seed").astype(str)
     return df.assign(_key=key).sort_values("start_time").drop_duplicates("_key", keep="last").drop(columns="_key")
 
 
@@ -94,10 +103,7 @@ def build_sweep(runs: pd.DataFrame, sweep_id: str, metrics_spec: dict | None = N
     df = seed_records(runs, sweep_id)
     if df.empty:
         return SweepTable(sweep_id, pd.DataFrame(), [], [])
-    # one row per job: its configuration and its overrides (jobs that differ only in what config_hash leaves
-    # out, e.g. fault=…, stay apart)
-    job = _col(df, "params.config_hash").astype(str) + "|" + _col(df, "tags.rawslam.overrides").fillna("").astype(str)
-    groups = [g for _, g in df.groupby(job, sort=False)]
+    groups = [g for _, g in df.groupby(_job_key(df), sort=False)]
     choices = []
     for g in groups:
         first = g.sort_values("start_time").iloc[0]
@@ -161,7 +167,7 @@ def to_markdown(table: SweepTable) -> str:
     if table.frame.empty:
         return f"**sweep {table.sweep_id}**: no seed runs\n"
     body = display_frame(table, bold=("**", "**")).to_markdown(index=False, disable_numparse=True)
-    return (f"**sweep {table.sweep_id}**: {table.n_configurations} configurations; mean ± std over the surviving "
+    return (f"**sweep {table.sweep_id}**: {table.n_configurations} configuration(s); mean ± std over the surviving "
             f"seeds (n_ok); best per column in bold\n\n{body}\n")
 
 
