@@ -148,9 +148,6 @@ def synth_knobs(cfg: DictConfig) -> str:
 #: composed-config keys not recorded under ``cfg.``: the seed list (each run has its ``seed``), where the
 #: record goes, and whether to resume (how it ran, not what)
 UNRECORDED_KEYS = ("seeds", "mlflow", "resume")
-#: the MLflow record's contract params (DESIGN.md), short and top level; ``seed`` is added per seed run
-CONTRACT_KEYS = ("backbone", "dataset", "scene", "bitdepth", "loss", "param", "weighting", "ssim_term", "method",
-                 "config_hash")
 
 
 def contract_params(cfg: DictConfig, *, config_hash: str, scene) -> dict[str, str]:
