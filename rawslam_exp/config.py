@@ -241,19 +241,3 @@ def choice_str(value) -> str:
         return "true" if value else "false"
     return str(value)
 
-
-#: Knobs that switch a documented departure from MonoGS / the paper (or the old behaviour) on or off: recorded
-#: as params by their dotted key, beside the contract params (they enter ``config_hash`` with the whole config).
-RECORDED_KNOBS = ("loss.clamp_render", "loss.normalize", "bitdepth.radiance_matched_masks", "param.feature_lr",
-                  "param.mlp.residual", "engine.max_keyframe_gap")
-
-
-def knob_params(cfg) -> dict[str, str]:
-    """``{dotted key: value}`` of :data:`RECORDED_KNOBS` in the composed config, as strings (``None`` → "null")."""
-    from omegaconf import OmegaConf
-
-    out = {}
-    for key in RECORDED_KNOBS:
-        value = OmegaConf.select(cfg, key, default=None)
-        out[key] = "null" if value is None else str(value).lower() if isinstance(value, bool) else choice_str(value)
-    return out

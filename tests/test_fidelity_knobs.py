@@ -120,6 +120,6 @@ def test_knobs_are_recorded_params(smoke_scene):
 
     params = contract_params(compose(SMOKE + ["loss.normalize=kept_pixels", "loss.clamp_render=true"]),
                              config_hash="x", scene=smoke_scene)
-    assert params["loss.normalize"] == "kept_pixels" and params["loss.clamp_render"] == "true"
-    assert params["bitdepth.radiance_matched_masks"] == "false" and params["param.mlp.residual"] == "false"
-    assert params["param.feature_lr"] == "0.0025" and params["engine.max_keyframe_gap"] == "4"
+    assert params["cfg.loss.normalize"] == "kept_pixels" and params["cfg.loss.clamp_render"] == "true"
+    assert params["cfg.bitdepth.radiance_matched_masks"] == "false" and params["cfg.param.mlp.residual"] == "false"
+    assert params["cfg.param.feature_lr"] == "0.0025" and params["cfg.engine.max_keyframe_gap"] == "4"

@@ -29,7 +29,11 @@ def test_sync_log_records_a_seed_run(tmp_path, capsys, monkeypatch):
     assert run.data.params["backbone"] == "rgbdslam" and run.data.params["scene"] == "fr1_xyz"
     assert run.data.params["method"] == "rgbdslam" and run.data.params["bitdepth"] == "8"
     assert run.data.tags["rawslam.status"] == "ok"
-    assert run.data.metrics["ate_rmse_cm"] == pytest.approx(ate, rel=1e-12)
+    assert run.data.metrics["ate_rmse_cm"] == round(ate, 4)  # logged at the precision that matters (1 µm)
+    import json
+
+    seed_dir = next(tmp_path.glob("outputs/outside/*/seed_0"))  # the run dir keeps every digit
+    assert json.loads((seed_dir / "metrics.json").read_text())["ate_rmse_cm"] == pytest.approx(ate, rel=1e-12)
 
 
 def test_sync_log_bad_param_is_one_line(tmp_path, capsys):
@@ -38,3 +42,13 @@ def test_sync_log_bad_param_is_one_line(tmp_path, capsys):
     assert rc == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "missing.txt" in err[0]
+
+
+def test_sync_takes_tracking_uri_like_report_and_keeps_uri_as_an_alias():
+    from rawslam_exp.sync import build_log_parser, build_parser
+
+    for flag in ("--tracking-uri", "--uri"):
+        assert build_parser().parse_args(["runs", flag, "sqlite:///x.db"]).tracking_uri == "sqlite:///x.db"
+        args = build_log_parser().parse_args(["--est", "e", "--scene", "s", "--backbone", "b", "--dataset", "tum",
+                                              "--bitdepth", "8", flag, "sqlite:///y.db"])
+        assert args.tracking_uri == "sqlite:///y.db"
