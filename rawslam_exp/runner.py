@@ -73,13 +73,13 @@ def scene_info(scene) -> SceneInfo:
 
 
 def warm_up_kernels(cfg: DictConfig) -> None:
-    """Compile (or load from numba's cache) the fast rasterizer outside the timed loop: FPS excludes JIT."""
+    """Compile (or load from numba's cache) the fast rasterizer outside the timed loop: FPS excludes JIT.
+    Every kernel signature of the run's dtype (forward, mapping and tracking backward) is covered."""
     if _s(cfg.engine.rasterizer) != "fast" or _s(cfg.engine.device) != "cpu":
         return
     from rawslam_exp.engine.render import fast
 
-    if hasattr(fast, "warm_up"):
-        fast.warm_up()
+    fast.warm_up(dtypes=(_s(cfg.engine.dtype),))
 
 
 def _progress() -> Progress:

@@ -2,6 +2,7 @@
 
 ``impl="fast"``: fused numba CPU kernel with a hand-written backward (``fast.py``);
 ``impl="reference"``: readable pure-PyTorch version, any device, autograd backward (``reference.py``).
+``profile.profiling()``: per-phase timing of the iterations around it (``bench slam --profile``).
 Both follow the same conventions (documented in ``reference.py``) and agree to float rounding.
 """
 from __future__ import annotations
@@ -10,6 +11,8 @@ import logging
 from dataclasses import dataclass
 
 import torch
+
+from . import profile as render_profile
 
 __all__ = ["rasterize", "RenderOutput", "IMPLS"]
 
@@ -67,6 +70,10 @@ def rasterize(means: torch.Tensor, quats: torch.Tensor, scales: torch.Tensor, op
             log.warning("rasterize: impl='fast' is CPU-only; using impl='reference' on %s", means.device)
             _warned_cuda = True
         impl = "reference"
+    prof = render_profile.active()
+    if prof is not None:
+        phase = prof.phase_of((means, quats, scales, opacities, colors), w2c)
+        t0 = prof.render_start()
     if impl == "fast":
         from .fast import rasterize_fast
         color, depth, alpha, visible = rasterize_fast(means, quats, scales, opacities, colors, w2c, K,
@@ -77,4 +84,6 @@ def rasterize(means: torch.Tensor, quats: torch.Tensor, scales: torch.Tensor, op
         color, depth, alpha, visible = rasterize_reference(means, quats, scales, opacities, colors, w2c, K,
                                                            int(width), int(height), float(alpha_threshold),
                                                            background)
+    if prof is not None:
+        prof.render_end(phase, t0)
     return RenderOutput(color=color, depth=depth, alpha=alpha, visible=visible)

@@ -19,7 +19,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from llvmlite import ir
+from numba import njit, prange, types
+from numba.extending import intrinsic
 
 TILE = 16
 TILE_PIX = TILE * TILE
@@ -31,8 +33,8 @@ FM = {"nsz", "arcp", "contract", "afn", "reassoc"}
 
 # indices into the constants array `cst`
 C_HALF, C_EPS2D, C_NEAR, C_THREE, C_RCLAMP, C_ONE, C_TWO, C_AMAX, C_TSTOP, C_THR, C_ZERO, C_TILE, \
-    C_TILEM1, C_MARGIN_REL, C_MARGIN_ABS, C_EXPMIN = range(16)
-N_CONST = 16
+    C_TILEM1, C_MARGIN_REL, C_MARGIN_ABS, C_EXPMIN, C_LOG2E, C_LN2, C_E3, C_E4, C_E5, C_E6, C_E7, C_E8, C_LN2LO = range(25)
+N_CONST = 25
 
 
 def make_consts(alpha_threshold: float, dtype) -> np.ndarray:
@@ -44,31 +46,79 @@ def make_consts(alpha_threshold: float, dtype) -> np.ndarray:
     # test runs per pixel, so the margin only has to cover rounding of the span computation
     c[C_MARGIN_REL], c[C_MARGIN_ABS] = 1e-3, 1e-2
     c[C_EXPMIN] = -30.0
+    # ln 2 split in two (Cody–Waite): 0.693359375 has 8 significant bits, so k·ln2_hi is exact for |k| < 2^15
+    c[C_LOG2E], c[C_LN2], c[C_LN2LO] = 1.0 / math.log(2.0), 0.693359375, math.log(2.0) - 0.693359375
+    for k, idx in zip(range(3, 9), (C_E3, C_E4, C_E5, C_E6, C_E7, C_E8)):
+        c[idx] = 1.0 / math.factorial(k)                # Taylor coefficients of exp in the data dtype
     return c
 
 
-@njit(inline="always", fastmath=FM, error_model="numpy")
-def _exp(x, lo, one):
-    """exp for x ≤ 0, vectorisable: exp(x) = p(x/64)^64 with p the degree-7 Taylor polynomial.
+@intrinsic
+def _to_i32(typingctx, x):
+    """Float → int32, truncating (LLVM ``fptosi``; vectorises, unlike numba's int(), which goes to int64)."""
+    if not isinstance(x, types.Float):
+        return None
 
-    x is clamped to ≥ lo (−30; exp(−30) ≈ 1e-13 is far below any alpha threshold). Relative error
-    < 2e-8 on [−12, 0], the range where alpha ≥ 1/65535 can hold.
+    def codegen(context, builder, signature, args):
+        return builder.fptosi(args[0], ir.IntType(32))
+    return types.int32(x), codegen
+
+
+@intrinsic
+def _i32_to_float(typingctx, k, like):
+    """int32 → the float type of ``like`` (numba would promote int32 with float32 to float64)."""
+    if not (k == types.int32 and isinstance(like, types.Float)):
+        return None
+
+    def codegen(context, builder, signature, args):
+        return builder.sitofp(args[0], context.get_value_type(like))
+    return like(k, like), codegen
+
+
+@intrinsic
+def _pow2_i32(typingctx, k, like):
+    """2**k in the float type of ``like`` by writing the exponent bits (k within the normal range)."""
+    if not (k == types.int32 and isinstance(like, types.Float)):
+        return None
+    bits, mant, bias = (32, 23, 127) if like == types.float32 else (64, 52, 1023)
+
+    def codegen(context, builder, signature, args):
+        it = ir.IntType(bits)
+        e = builder.add(builder.sext(args[0], it) if bits > 32 else args[0], ir.Constant(it, bias))
+        return builder.bitcast(builder.shl(e, ir.Constant(it, mant)), context.get_value_type(like))
+    return like(k, like), codegen
+
+
+@njit(inline="always", fastmath=FM, error_model="numpy")
+def _exp(x, lo, cst):
+    """exp for x ≤ 0 in the data dtype, vectorisable: exp(x) = 2^k·p(r), k = round(x/ln 2), r = x − k·ln 2,
+    p the degree-8 Taylor polynomial (|r| ≤ ln2/2: truncation error < 3e-10, so float32 results are
+    within a few ulp of exp and float64 within 3e-10 relative).
+
+    x is clamped to ≥ lo (−30; exp(−30) ≈ 1e-13 is far below any alpha threshold). All arithmetic stays in
+    the data dtype: an earlier version's ``one / 64`` (float32 / int) promoted the whole float32 lane loop
+    to float64, which halved its vector width.
     """
     x = max(x, lo)
-    y = x * (one / 64)
-    p = one + y * (one + y * (one / 2) * (one + y * (one / 3) * (one + y * (one / 4) * (
-        one + y * (one / 5) * (one + y * (one / 6) * (one + y * (one / 7)))))))
-    p = p * p
-    p = p * p
-    p = p * p
-    p = p * p
-    p = p * p
-    return p * p
+    k = _to_i32(x * cst[C_LOG2E] - cst[C_HALF])      # round to nearest for x ≤ 0 (truncation of y − ½)
+    kf = _i32_to_float(k, x)
+    r = (x - kf * cst[C_LN2]) - kf * cst[C_LN2LO]     # Cody–Waite: kf·ln2_hi is exact (8-bit ln2_hi)
+    p = cst[C_E8]
+    p = cst[C_E7] + r * p
+    p = cst[C_E6] + r * p
+    p = cst[C_E5] + r * p
+    p = cst[C_E4] + r * p
+    p = cst[C_E3] + r * p
+    p = cst[C_HALF] + r * p
+    p = cst[C_ONE] + r * p
+    p = cst[C_ONE] + r * p
+    return p * _pow2_i32(k, x)
 
 
 @njit(parallel=True, cache=True, error_model="numpy")
-def project_fwd(means, quats, scales, w2c, cam, width, height, cst, p2d, rect, visible):
-    """quat_scale_to_covar + world_to_cam + persp_proj + conic/radius + visibility + tile rectangle."""
+def project_fwd(means, quats, scales, opac, w2c, cam, width, height, cst, p2d, rect, visible, ext):
+    """quat_scale_to_covar + world_to_cam + persp_proj + conic/radius + visibility + tile rectangle, and
+    the alpha ≥ threshold extent (``ellipse_extent``) in the same pass."""
     n = means.shape[0]
     fx, fy, cx, cy = cam[0], cam[1], cam[2], cam[3]
     lxp, lxn, lyp, lyn = cam[4], cam[5], cam[6], cam[7]
@@ -81,6 +131,7 @@ def project_fwd(means, quats, scales, w2c, cam, width, height, cst, p2d, rect, v
     for ch in prange(n_chunks):
         for i in range(ch * n // n_chunks, (ch + 1) * n // n_chunks):
             _project_one(i, ch, means, quats, scales, w2c, cam, cst, p2d, rect, visible, scratch, tw, th)
+            _extent_one(i, p2d, opac, visible, cst, ext)
 
 
 @njit(inline="always", error_model="numpy")
@@ -233,23 +284,29 @@ def isect_tiles(p2d, rect, visible, zbits, n_passes, n_tiles, tw):
     return tile_offsets, tile_gids, g_offsets, g_pairs
 
 
-@njit(parallel=True, cache=True, fastmath=FM, error_model="numpy")
-def ellipse_extent(p2d, opac, visible, cst, ext):
-    """Half-widths (x, y) of each Gaussian's alpha ≥ threshold ellipse, aΔx² + 2bΔxΔy + cΔy² ≤ r2 with
+@njit(inline="always", error_model="numpy")
+def _extent_one(g, p2d, opac, visible, cst, ext):
+    """Half-widths (x, y) of Gaussian g's alpha ≥ threshold ellipse, aΔx² + 2bΔxΔy + cΔy² ≤ r2 with
     r2 = 2·ln(o/threshold), slightly enlarged to cover rounding; (−1, −1) when it never reaches the
     threshold. Computed once per Gaussian, not per (tile, Gaussian) pair."""
     one, thr = cst[C_ONE], cst[C_THR]
+    o = opac[g]
+    if not (visible[g] and o >= thr):
+        ext[g, 0] = -one
+        ext[g, 1] = -one
+        return
+    a, b, c = p2d[g, 2], p2d[g, 3], p2d[g, 4]
+    r2 = cst[C_TWO] * math.log(o / thr) * (one + cst[C_MARGIN_REL]) + cst[C_MARGIN_ABS]
+    det = a * c - b * b
+    ext[g, 0] = math.sqrt(r2 * c / det)
+    ext[g, 1] = math.sqrt(r2 * a / det)
+
+
+@njit(parallel=True, cache=True, error_model="numpy")
+def ellipse_extent(p2d, opac, visible, cst, ext):
+    """``_extent_one`` for every Gaussian (project_fwd does this itself; kept for callers of the steps)."""
     for g in prange(p2d.shape[0]):
-        o = opac[g]
-        if not (visible[g] and o >= thr):
-            ext[g, 0] = -one
-            ext[g, 1] = -one
-            continue
-        a, b, c = p2d[g, 2], p2d[g, 3], p2d[g, 4]
-        r2 = cst[C_TWO] * math.log(o / thr) * (one + cst[C_MARGIN_REL]) + cst[C_MARGIN_ABS]
-        det = a * c - b * b
-        ext[g, 0] = math.sqrt(r2 * c / det)
-        ext[g, 1] = math.sqrt(r2 * a / det)
+        _extent_one(g, p2d, opac, visible, cst, ext)
 
 
 @njit(inline="always", fastmath=FM, error_model="numpy")
@@ -333,7 +390,7 @@ def raster_fwd(p2d, ext, opac, colors, tile_offsets, tile_gids, width, height, c
                         dx -= one
                         inwin = l <= lim                    # lane pixel x <= xb
                         power = nhalf * (a * dx * dx + cyy) - b * dx * dy
-                        al = min(amax, o * _exp(power, emin, one))
+                        al = min(amax, o * _exp(power, emin, cst))
                         T = st[i]
                         dn = st[i + _U5]
                         ncv = st[i + _U6]
@@ -366,6 +423,129 @@ def raster_fwd(p2d, ext, opac, colors, tile_offsets, tile_gids, width, height, c
                 out_nc[py, px] = int(st[6 * SROW + i])
 
 
+# lane accumulators of raster_bwd, after the 7 state rows: one 8-lane row per gradient component. Summing
+# per lane over the pair's windows and across the 8 lanes once per pair, instead of once per window, saves
+# ten horizontal vector reductions per 8-pixel window (they were ~1/3 of the backward's instructions).
+ACC = 7 * SROW
+N_ACC = 10
+_UA = np.uint64(ACC)
+_M255 = np.uint64(TILE_PIX - 1)
+_A1, _A2, _A3, _A4, _A5, _A6, _A7, _A8, _A9 = (np.uint64(ACC + 8 * k) for k in range(1, 10))
+
+
+@njit(inline="always", fastmath=FM, error_model="numpy")
+def _raster_bwd_tile(t, p2d, ext, opac, colors, tile_offsets, tile_gids, width, height, cst, coords, bg,
+                     out_T, out_nc, g_color, g_depth, g_alpha, pair_grads, full):
+    """Reverse traversal of one tile. ``full`` (a constant at each call site, so the branches fold away):
+    also the opacity and colour columns (5–8); without it only u, v, a, b, c and z (what the pose needs)
+    are accumulated and columns 5–8 are left unwritten."""
+    tw = (width + TILE - 1) // TILE
+    one, zero, nhalf = cst[C_ONE], cst[C_ZERO], -cst[C_HALF]
+    thr, amax, emin = cst[C_THR], cst[C_AMAX], cst[C_EXPMIN]
+    tyi = t // tw
+    txi = t - tyi * tw
+    x0 = txi * TILE
+    y0 = tyi * TILE
+    x1 = min(x0 + TILE, width)
+    y1 = min(y0 + TILE, height)
+    start = tile_offsets[t]
+    # flat state, rows of SROW: T, Q, gC0..2, gD, n_contrib (0 outside the image, so those lanes
+    # never contribute). Q = gC·S_C + gD·S_D − gA·T_N folds everything behind the current Gaussian
+    # (S_C: colour behind incl. background, S_D: depth behind) into one number per pixel, since it
+    # only ever enters dL/dα through that dot product. Then the lane accumulators (ACC).
+    st = np.zeros(ACC + 8 * N_ACC, p2d.dtype)
+    maxnc = 0
+    for py in range(y0, y1):
+        for px in range(x0, x1):
+            i = (py - y0) * TILE + (px - x0)
+            T = out_T[py, px]
+            gc0, gc1, gc2 = g_color[0, py, px], g_color[1, py, px], g_color[2, py, px]
+            st[i] = T
+            st[SROW + i] = T * (gc0 * bg[0] + gc1 * bg[1] + gc2 * bg[2]) - g_alpha[py, px] * T
+            st[2 * SROW + i] = gc0
+            st[3 * SROW + i] = gc1
+            st[4 * SROW + i] = gc2
+            st[5 * SROW + i] = g_depth[py, px]
+            nc = out_nc[py, px]
+            st[6 * SROW + i] = nc
+            maxnc = max(maxnc, nc)
+    for k in range(start + maxnc, tile_offsets[t + 1]):
+        for j in range(10):
+            pair_grads[k, j] = zero   # behind every pixel's last contributor
+    kf = zero
+    for j in range(maxnc):
+        kf += one
+    for kl in range(maxnc - 1, -1, -1):
+        k = start + kl
+        kf -= one                     # kf = kl as a float; a pixel takes part iff kl < n_contrib
+        g = tile_gids[k]
+        if not (ext[g, 0] >= zero):
+            for j in range(10):
+                pair_grads[k, j] = zero
+            continue
+        o = opac[g]
+        mx, my = p2d[g, 0], p2d[g, 1]
+        a, b, c, z = p2d[g, 2], p2d[g, 3], p2d[g, 4], p2d[g, 5]
+        c0, c1, c2 = colors[g, 0], colors[g, 1], colors[g, 2]
+        ya, yb, xa, xb = _span_box(mx, my, ext[g, 0], ext[g, 1], x0, x1, y0, y1)
+        nwin = (xb - xa + 8) >> 3
+        for j in range(8 * N_ACC):
+            st[ACC + j] = zero
+        for py in range(ya, yb + 1):
+            dy = my - coords[py]
+            cyy = c * dy * dy
+            for ch in range(nwin):
+                xs = xa + ch * 8
+                # the mask is a no-op (base < 256) that tells LLVM so: then the state rows cannot overlap
+                # the lane accumulators behind them and the lane loop still vectorises
+                base = np.uint64((py - y0) * TILE + (xs - x0)) & _M255
+                # dx as a float induction variable: no array loads in the lane loop besides the
+                # state, so LLVM can prove the lanes independent and vectorise them
+                dx = mx - coords[xs] + one
+                lim = xb - xs
+                for l in range(8):
+                    li = np.uint64(l)
+                    i = base + li
+                    dx -= one
+                    inwin = l <= lim                    # lane pixel x <= xb
+                    power = nhalf * (a * dx * dx + cyy) - b * dx * dy
+                    G = _exp(power, emin, cst)
+                    ar = o * G
+                    al = min(amax, ar)
+                    ok = inwin & (kf < st[i + _U6]) & (power <= zero) & (al >= thr)
+                    iom = one / (one - al)
+                    T0 = st[i]
+                    T = T0 * iom
+                    w = al * T
+                    q = st[i + _U]
+                    gc0, gc1, gc2, gd = st[i + _U2], st[i + _U3], st[i + _U4], st[i + _U5]
+                    dotc = gc0 * c0 + gc1 * c1 + gc2 * c2 + gd * z
+                    # dL/dα = gC·(c T − S_C/(1−α)) + gD (z T − S_D/(1−α)) + gA T_N/(1−α)
+                    ga = dotc * T - q * iom
+                    unc = ok & (ar <= amax)
+                    gp = ga * al if unc else zero
+                    ws = w if ok else zero
+                    if full:
+                        st[_A5 + li] += ga * G if unc else zero
+                        st[_A6 + li] += gc0 * ws
+                        st[_A7 + li] += gc1 * ws
+                        st[_A8 + li] += gc2 * ws
+                    st[_A9 + li] += gd * ws
+                    st[_UA + li] -= gp * (a * dx + b * dy)
+                    st[_A1 + li] -= gp * (c * dy + b * dx)
+                    st[_A2 + li] += gp * (nhalf * dx * dx)
+                    st[_A3 + li] -= gp * (dx * dy)
+                    st[_A4 + li] += gp * (nhalf * dy * dy)
+                    st[i + _U] = q + dotc * ws
+                    st[i] = T if ok else T0
+        for j in range(N_ACC):
+            if full or j < 5 or j == 9:
+                acc = zero
+                for l in range(8):
+                    acc += st[ACC + 8 * j + l]
+                pair_grads[k, j] = acc
+
+
 @njit(parallel=True, cache=True, fastmath=FM, error_model="numpy")
 def raster_bwd(p2d, ext, opac, colors, tile_offsets, tile_gids, width, height, cst, coords, bg,
                out_T, out_nc, g_color, g_depth, g_alpha, pair_grads):
@@ -373,134 +553,34 @@ def raster_bwd(p2d, ext, opac, colors, tile_offsets, tile_gids, width, height, c
 
     Writes one gradient row per (tile, Gaussian) pair: d/d(u, v, a, b, c, opacity, c0, c1, c2, z).
     """
-    tw = (width + TILE - 1) // TILE
-    th = (height + TILE - 1) // TILE
-    n_tiles = tw * th
-    one, zero, nhalf = cst[C_ONE], cst[C_ZERO], -cst[C_HALF]
-    thr, amax, emin = cst[C_THR], cst[C_AMAX], cst[C_EXPMIN]
+    n_tiles = ((width + TILE - 1) // TILE) * ((height + TILE - 1) // TILE)
     for t in prange(n_tiles):
-        tyi = t // tw
-        txi = t - tyi * tw
-        x0 = txi * TILE
-        y0 = tyi * TILE
-        x1 = min(x0 + TILE, width)
-        y1 = min(y0 + TILE, height)
-        start = tile_offsets[t]
-        # flat state, rows of SROW: T, Q, gC0..2, gD, n_contrib (0 outside the image, so those lanes
-        # never contribute). Q = gC·S_C + gD·S_D − gA·T_N folds everything behind the current Gaussian
-        # (S_C: colour behind incl. background, S_D: depth behind) into one number per pixel, since it
-        # only ever enters dL/dα through that dot product.
-        st = np.zeros(7 * SROW, p2d.dtype)
-        maxnc = 0
-        for py in range(y0, y1):
-            for px in range(x0, x1):
-                i = (py - y0) * TILE + (px - x0)
-                T = out_T[py, px]
-                gc0, gc1, gc2 = g_color[0, py, px], g_color[1, py, px], g_color[2, py, px]
-                st[i] = T
-                st[SROW + i] = T * (gc0 * bg[0] + gc1 * bg[1] + gc2 * bg[2]) - g_alpha[py, px] * T
-                st[2 * SROW + i] = gc0
-                st[3 * SROW + i] = gc1
-                st[4 * SROW + i] = gc2
-                st[5 * SROW + i] = g_depth[py, px]
-                nc = out_nc[py, px]
-                st[6 * SROW + i] = nc
-                maxnc = max(maxnc, nc)
-        for k in range(start + maxnc, tile_offsets[t + 1]):
-            for j in range(10):
-                pair_grads[k, j] = zero   # behind every pixel's last contributor
-        kf = zero
-        for j in range(maxnc):
-            kf += one
-        for kl in range(maxnc - 1, -1, -1):
-            k = start + kl
-            kf -= one                     # kf = kl as a float; a pixel takes part iff kl < n_contrib
-            g = tile_gids[k]
-            if not (ext[g, 0] >= zero):
-                for j in range(10):
-                    pair_grads[k, j] = zero
-                continue
-            o = opac[g]
-            mx, my = p2d[g, 0], p2d[g, 1]
-            a, b, c, z = p2d[g, 2], p2d[g, 3], p2d[g, 4], p2d[g, 5]
-            c0, c1, c2 = colors[g, 0], colors[g, 1], colors[g, 2]
-            ya, yb, xa, xb = _span_box(mx, my, ext[g, 0], ext[g, 1], x0, x1, y0, y1)
-            nwin = (xb - xa + 8) >> 3
-            s_u = zero
-            s_v = zero
-            s_a = zero
-            s_b = zero
-            s_c = zero
-            s_o = zero
-            s_c0 = zero
-            s_c1 = zero
-            s_c2 = zero
-            s_z = zero
-            for py in range(ya, yb + 1):
-                dy = my - coords[py]
-                cyy = c * dy * dy
-                for ch in range(nwin):
-                    xs = xa + ch * 8
-                    base = np.uint64((py - y0) * TILE + (xs - x0))
-                    # dx as a float induction variable: no array loads in the lane loop besides the
-                    # state, so LLVM can prove the lanes independent and vectorise them
-                    dx = mx - coords[xs] + one
-                    lim = xb - xs
-                    for l in range(8):
-                        i = base + np.uint64(l)
-                        dx -= one
-                        inwin = l <= lim                    # lane pixel x <= xb
-                        power = nhalf * (a * dx * dx + cyy) - b * dx * dy
-                        G = _exp(power, emin, one)
-                        ar = o * G
-                        al = min(amax, ar)
-                        ok = inwin & (kf < st[i + _U6]) & (power <= zero) & (al >= thr)
-                        iom = one / (one - al)
-                        T0 = st[i]
-                        T = T0 * iom
-                        w = al * T
-                        q = st[i + _U]
-                        gc0, gc1, gc2, gd = st[i + _U2], st[i + _U3], st[i + _U4], st[i + _U5]
-                        dotc = gc0 * c0 + gc1 * c1 + gc2 * c2 + gd * z
-                        # dL/dα = gC·(c T − S_C/(1−α)) + gD (z T − S_D/(1−α)) + gA T_N/(1−α)
-                        ga = dotc * T - q * iom
-                        unc = ok & (ar <= amax)
-                        gp = ga * al if unc else zero
-                        s_o += ga * G if unc else zero
-                        ws = w if ok else zero
-                        s_c0 += gc0 * ws
-                        s_c1 += gc1 * ws
-                        s_c2 += gc2 * ws
-                        s_z += gd * ws
-                        s_u -= gp * (a * dx + b * dy)
-                        s_v -= gp * (c * dy + b * dx)
-                        s_a += gp * (nhalf * dx * dx)
-                        s_b -= gp * (dx * dy)
-                        s_c += gp * (nhalf * dy * dy)
-                        st[i + _U] = q + dotc * ws
-                        st[i] = T if ok else T0
-            pair_grads[k, 0] = s_u
-            pair_grads[k, 1] = s_v
-            pair_grads[k, 2] = s_a
-            pair_grads[k, 3] = s_b
-            pair_grads[k, 4] = s_c
-            pair_grads[k, 5] = s_o
-            pair_grads[k, 6] = s_c0
-            pair_grads[k, 7] = s_c1
-            pair_grads[k, 8] = s_c2
-            pair_grads[k, 9] = s_z
+        _raster_bwd_tile(t, p2d, ext, opac, colors, tile_offsets, tile_gids, width, height, cst, coords, bg,
+                         out_T, out_nc, g_color, g_depth, g_alpha, pair_grads, True)
+
+
+@njit(parallel=True, cache=True, fastmath=FM, error_model="numpy")
+def raster_bwd_pose(p2d, ext, opac, colors, tile_offsets, tile_gids, width, height, cst, coords, bg,
+                    out_T, out_nc, g_color, g_depth, g_alpha, pair_grads):
+    """raster_bwd for a frozen map (tracking): only the columns the pose gradient needs, u, v, a, b, c
+    (0–4) and z (9), each computed exactly as raster_bwd computes it; columns 5–8 are not written."""
+    n_tiles = ((width + TILE - 1) // TILE) * ((height + TILE - 1) // TILE)
+    for t in prange(n_tiles):
+        _raster_bwd_tile(t, p2d, ext, opac, colors, tile_offsets, tile_gids, width, height, cst, coords, bg,
+                         out_T, out_nc, g_color, g_depth, g_alpha, pair_grads, False)
 
 
 @njit(parallel=True, cache=True, error_model="numpy")
-def reduce_pairs(pair_grads, g_offsets, g_pairs, out):
-    """Sum each Gaussian's per-pair gradient rows (Gaussian-major map, so no atomics)."""
+def reduce_pairs(pair_grads, g_offsets, g_pairs, cols, out):
+    """Sum each Gaussian's per-pair gradient rows (Gaussian-major map, so no atomics), columns ``cols``
+    only (the others of ``out`` are zeroed)."""
     n = out.shape[0]
     for g in prange(n):
-        for k in range(10):
+        for k in range(out.shape[1]):
             out[g, k] = 0
         for q in range(g_offsets[g], g_offsets[g + 1]):
             p = g_pairs[q]
-            for k in range(10):
+            for k in cols:
                 out[g, k] += pair_grads[p, k]
 
 
@@ -537,25 +617,17 @@ def _mTm(A, B, out):
             out[r, c] = acc
 
 
-@njit(parallel=True, cache=True, error_model="numpy")
-def project_bwd(means, quats, scales, w2c, cam, visible, cst, g2d,
-                g_means, g_quats, g_scales, g_pose):
-    """Backward of project_fwd: g2d (N, 10) per-Gaussian sums of the pair rows (du, dv, da, db, dc in
-    columns 0–4, dz in column 9) → means, quats, scales, and per-Gaussian w2c rows.
-
-    g_pose (N, 12): per-Gaussian dL/dR (row-major 3×3) and dL/dt; summed by the caller.
-    """
+@njit(inline="always", error_model="numpy")
+def _project_bwd_chunk(ch, n_chunks, means, quats, scales, w2c, R, cam, visible, cst, g2d,
+                       g_means, g_quats, g_scales, g_pose, full):
+    """project_bwd for Gaussians [ch·n/n_chunks, (ch+1)·n/n_chunks). ``full`` (constant at each call site):
+    also means, quats and scales; without it only the per-Gaussian pose rows."""
     n = means.shape[0]
     dt = means.dtype
     fx, fy = cam[0], cam[1]
     lxp, lxn, lyp, lyn = cam[4], cam[5], cam[6], cam[7]
     one, two, zero, half = cst[C_ONE], cst[C_TWO], cst[C_ZERO], cst[C_HALF]
-    R = np.empty((3, 3), dt)
-    for r in range(3):
-        for c in range(3):
-            R[r, c] = w2c[r, c]
-    n_chunks = min(n, 64)
-    for ch in prange(n_chunks):
+    if True:
         # scratch matrices once per chunk, not per Gaussian
         Rq = np.empty((3, 3), dt)
         M = np.empty((3, 3), dt)
@@ -576,11 +648,12 @@ def project_bwd(means, quats, scales, w2c, cam, visible, cst, g2d,
         lo = ch * n // n_chunks
         hi = (ch + 1) * n // n_chunks
         for i in range(lo, hi):
-            for k in range(3):
-                g_means[i, k] = zero
-                g_scales[i, k] = zero
-            for k in range(4):
-                g_quats[i, k] = zero
+            if full:
+                for k in range(3):
+                    g_means[i, k] = zero
+                    g_scales[i, k] = zero
+                for k in range(4):
+                    g_quats[i, k] = zero
             for k in range(12):
                 g_pose[i, k] = zero
             if not visible[i]:
@@ -652,8 +725,9 @@ def project_bwd(means, quats, scales, w2c, cam, visible, cst, g2d,
                 gy += gty
             else:
                 gz += gty * (ty * rz)
-            for k in range(3):                           # p_c = R m + t
-                g_means[i, k] = R[0, k] * gx + R[1, k] * gy + R[2, k] * gz
+            if full:
+                for k in range(3):                       # p_c = R m + t
+                    g_means[i, k] = R[0, k] * gx + R[1, k] * gy + R[2, k] * gz
             _mm(gSc, RS, gR)                             # dL/dR from Σ_c = R Σ Rᵀ: 2 gΣc R Σ
             for c in range(3):
                 g_pose[i, c] = two * gR[0, c] + gx * means[i, c]
@@ -662,6 +736,8 @@ def project_bwd(means, quats, scales, w2c, cam, visible, cst, g2d,
             g_pose[i, 9] = gx
             g_pose[i, 10] = gy
             g_pose[i, 11] = gz
+            if not full:
+                continue                                 # the pose needs nothing below
             _mTm(R, gSc, tmp)
             _mm(tmp, R, gSig)                            # dL/dΣ = Rᵀ gΣc R
             _mm(gSig, M, gM)                             # dL/dM = 2 gΣ M (factor 2 below)
@@ -683,3 +759,39 @@ def project_bwd(means, quats, scales, w2c, cam, visible, cst, g2d,
             g_quats[i, 1] = (dx - qx * dot) / qn
             g_quats[i, 2] = (dy - qy * dot) / qn
             g_quats[i, 3] = (dz - qz * dot) / qn
+
+
+@njit(parallel=True, cache=True, error_model="numpy")
+def project_bwd(means, quats, scales, w2c, cam, visible, cst, g2d,
+                g_means, g_quats, g_scales, g_pose):
+    """Backward of project_fwd: g2d (N, 10) per-Gaussian sums of the pair rows (du, dv, da, db, dc in
+    columns 0–4, dz in column 9) → means, quats, scales, and per-Gaussian w2c rows.
+
+    g_pose (N, 12): per-Gaussian dL/dR (row-major 3×3) and dL/dt; summed by the caller.
+    """
+    n = means.shape[0]
+    R = np.empty((3, 3), means.dtype)
+    for r in range(3):
+        for c in range(3):
+            R[r, c] = w2c[r, c]
+    n_chunks = min(n, 64)
+    for ch in prange(n_chunks):
+        _project_bwd_chunk(ch, n_chunks, means, quats, scales, w2c, R, cam, visible, cst, g2d,
+                           g_means, g_quats, g_scales, g_pose, True)
+
+
+@njit(parallel=True, cache=True, error_model="numpy")
+def project_bwd_pose(means, quats, scales, w2c, cam, visible, cst, g2d, g_pose):
+    """project_bwd for a frozen map (tracking): the per-Gaussian pose rows only, computed as project_bwd
+    computes them (the means, quats and scales gradients are skipped)."""
+    n = means.shape[0]
+    R = np.empty((3, 3), means.dtype)
+    for r in range(3):
+        for c in range(3):
+            R[r, c] = w2c[r, c]
+    n_chunks = min(n, 64)
+    none = np.empty((0, 3), means.dtype)
+    none4 = np.empty((0, 4), means.dtype)
+    for ch in prange(n_chunks):
+        _project_bwd_chunk(ch, n_chunks, means, quats, scales, w2c, R, cam, visible, cst, g2d,
+                           none, none4, none, g_pose, False)

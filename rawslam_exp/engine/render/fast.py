@@ -3,23 +3,28 @@
 Same semantics as ``reference.py``. Forward: projection → depth sort + counting sort into 16×16 tiles →
 per-tile compositing that keeps the final transmittance and the number of contributors per pixel.
 Backward: 3DGS reverse traversal writing one gradient row per (tile, Gaussian) pair, reduced per
-Gaussian afterwards (no atomics), then the projection backward to means, quats, scales and w2c.
-CPU tensors only; float32 and float64.
+Gaussian afterwards (no atomics), then the projection backward to means, quats, scales and w2c; with a
+frozen map (tracking) pose-only variants of the backward kernels. ``warm_up()`` compiles every kernel
+signature before a timed loop. CPU tensors only; float32 and float64.
 """
 from __future__ import annotations
 
 import math
+import time
 
 import numba
 import numpy as np
 import torch
 
 from . import _kernels as kn
+from . import profile as render_profile
 from .reference import FOV_CLAMP
 
-__all__ = ["rasterize_fast", "RasterizeFast"]
+__all__ = ["rasterize_fast", "RasterizeFast", "warm_up"]
 
 _COORDS: dict = {}
+_CAMS: dict = {}
+_CONSTS: dict = {}
 # Tiles differ a lot in cost (depth complexity); handing them to the threads a few at a time instead of
 # in one static block per thread balances the load, also when another process takes a core for a while.
 _TILE_CHUNK = 4
@@ -37,23 +42,52 @@ def _coords(n: int, dtype) -> np.ndarray:
 
 
 def _cam_params(K: torch.Tensor, width: int, height: int, dtype: torch.dtype) -> np.ndarray:
-    """fx, fy, cx, cy, the persp_proj clamp limits (computed with the reference's torch ops), W, H."""
-    K = K.detach().to(device="cpu", dtype=dtype)
-    fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
+    """fx, fy, cx, cy, the persp_proj clamp limits (computed with the reference's torch ops), W, H.
+
+    Cached per (K, size, dtype): the dozen small torch ops cost more than a render's projection here."""
+    Kc = K.detach().to(device="cpu", dtype=dtype)
+    key = (Kc.numpy().tobytes(), width, height, dtype)
+    cam = _CAMS.get(key)
+    if cam is not None:
+        return cam
+    fx, fy, cx, cy = Kc[0, 0], Kc[1, 1], Kc[0, 2], Kc[1, 2]
     tan_fovx, tan_fovy = 0.5 * width / fx, 0.5 * height / fy
     vals = [fx, fy, cx, cy,
             (width - cx) / fx + FOV_CLAMP * tan_fovx, cx / fx + FOV_CLAMP * tan_fovx,
             (height - cy) / fy + FOV_CLAMP * tan_fovy, cy / fy + FOV_CLAMP * tan_fovy,
             torch.tensor(float(width), dtype=dtype), torch.tensor(float(height), dtype=dtype)]
-    return torch.stack(vals).numpy()
+    cam = torch.stack(vals).numpy()
+    cam.flags.writeable = False
+    if len(_CAMS) > 64:
+        _CAMS.clear()
+    _CAMS[key] = cam
+    return cam
+
+
+def _consts(alpha_threshold: float, dt) -> np.ndarray:
+    key = (alpha_threshold, np.dtype(dt).str)
+    cst = _CONSTS.get(key)
+    if cst is None:
+        cst = _CONSTS[key] = kn.make_consts(alpha_threshold, dt)
+        cst.flags.writeable = False
+    return cst
 
 
 def _np(t: torch.Tensor, dtype) -> np.ndarray:
     return np.ascontiguousarray(t.detach().numpy().astype(dtype, copy=False))
 
 
+_POSE_COLS = np.array([0, 1, 2, 3, 4, 9], np.int64)    # u, v, a, b, c, z: what the pose gradient needs
+_ALL_COLS = np.arange(10, dtype=np.int64)
+
+
 class RasterizeFast(torch.autograd.Function):
-    """autograd wrapper: inputs means, quats, scales, opacities, colors, w2c, background."""
+    """autograd wrapper: inputs means, quats, scales, opacities, colors, w2c, background.
+
+    When none of the map tensors (means … colors) needs a gradient (tracking: the map is frozen), the
+    backward takes the pose-only kernels: the same per-pair u, v, conic and z gradients, but no opacity,
+    colour, means, quats or scales gradients are formed.
+    """
 
     @staticmethod
     def forward(ctx, means, quats, scales, opacities, colors, w2c, background, K, width, height,
@@ -61,7 +95,7 @@ class RasterizeFast(torch.autograd.Function):
         tdt = means.dtype
         dt = np.float64 if tdt == torch.float64 else np.float32
         n = means.shape[0]
-        cst = kn.make_consts(alpha_threshold, dt)
+        cst = _consts(alpha_threshold, dt)
         cam = _cam_params(K, width, height, tdt)
         m, q, s = _np(means, dt), _np(quats, dt), _np(scales, dt)
         o, c = _np(opacities, dt), _np(colors, dt)
@@ -70,7 +104,8 @@ class RasterizeFast(torch.autograd.Function):
         p2d = np.empty((n, 7), dt)
         rect = np.empty((n, 4), np.int32)
         visible = np.empty(n, np.bool_)
-        kn.project_fwd(m, q, s, w, cam, width, height, cst, p2d, rect, visible)
+        ext = np.empty((n, 2), dt)
+        kn.project_fwd(m, q, s, o, w, cam, width, height, cst, p2d, rect, visible, ext)
         tw, th = math.ceil(width / kn.TILE), math.ceil(height / kn.TILE)
         # camera z as its IEEE bit pattern: for positive floats the integer order is the float order
         zbits = p2d[:, 5].copy().view(np.uint32 if dt == np.float32 else np.uint64).astype(np.uint64)
@@ -78,33 +113,32 @@ class RasterizeFast(torch.autograd.Function):
             p2d, rect, visible, zbits, 3 if dt == np.float32 else 6, tw * th, tw)
         coords = _coords(max(width, height), dt)
         color = np.empty((3, height, width), dt)
-        depth = np.empty((height, width), dt)
-        alpha = np.empty((height, width), dt)
+        depth = np.empty((1, height, width), dt)
+        alpha = np.empty((1, height, width), dt)
         T = np.empty((height, width), dt)
         nc = np.empty((height, width), np.int32)
-        ext = np.empty((n, 2), dt)
-        kn.ellipse_extent(p2d, o, visible, cst, ext)
         with numba.parallel_chunksize(_TILE_CHUNK):
             kn.raster_fwd(p2d, ext, o, c, tile_offsets, tile_gids, width, height, cst, coords, bg,
-                          color, depth, alpha, T, nc)
+                          color, depth[0], alpha[0], T, nc)
         LAST_BUFFER_BYTES["forward"] = sum(a.nbytes for a in (
             p2d, rect, visible, ext, tile_offsets, tile_gids, g_offsets, g_pairs, color, depth, alpha, T, nc))
         LAST_BUFFER_BYTES["backward"] = 0
-        ctx.save_for_backward(means, quats, scales, w2c)
         ctx.np_state = (m, q, s, w, o, c, bg, cam, cst, p2d, ext, visible, tile_offsets, tile_gids,
-                        g_offsets, g_pairs, coords, T, nc, width, height)
+                        g_offsets, g_pairs, coords, T, nc, width, height, tdt)
         vis_t = torch.from_numpy(visible)
         ctx.mark_non_differentiable(vis_t)
-        return (torch.from_numpy(color), torch.from_numpy(depth)[None], torch.from_numpy(alpha)[None],
-                vis_t)
+        return torch.from_numpy(color), torch.from_numpy(depth), torch.from_numpy(alpha), vis_t
 
     @staticmethod
     def backward(ctx, g_color, g_depth, g_alpha, _g_vis):
+        prof = render_profile.active()
+        t0 = time.perf_counter() if prof is not None else 0.0
         (m, q, s, w, o, c, bg, cam, cst, p2d, ext, visible, tile_offsets, tile_gids, g_offsets, g_pairs,
-         coords, T, nc, width, height) = ctx.np_state
+         coords, T, nc, width, height, tdt) = ctx.np_state
         dt = p2d.dtype
         n = m.shape[0]
-        tdt = ctx.saved_tensors[0].dtype
+        full = any(ctx.needs_input_grad[:5])
+
         def img(g, shape):
             if g is None:
                 return np.zeros(shape, dt)
@@ -114,19 +148,24 @@ class RasterizeFast(torch.autograd.Function):
         gD = img(g_depth, (height, width))
         gA = img(g_alpha, (height, width))
         n_pairs = tile_gids.shape[0]
-        pair_grads = np.empty((n_pairs, 10), dt)          # every row is written (zeros where unused)
+        pair_grads = np.empty((n_pairs, 10), dt)   # every row written (zeros where unused; pose-only: 0–4, 9)
         with numba.parallel_chunksize(_TILE_CHUNK):
-            kn.raster_bwd(p2d, ext, o, c, tile_offsets, tile_gids, width, height, cst, coords, bg,
-                          T, nc, gC, gD, gA, pair_grads)
+            (kn.raster_bwd if full else kn.raster_bwd_pose)(
+                p2d, ext, o, c, tile_offsets, tile_gids, width, height, cst, coords, bg, T, nc, gC, gD, gA,
+                pair_grads)
         g_g = np.empty((n, 10), dt)
-        kn.reduce_pairs(pair_grads, g_offsets, g_pairs, g_g)
-        g_means = np.empty((n, 3), dt)
-        g_quats = np.empty((n, 4), dt)
-        g_scales = np.empty((n, 3), dt)
+        kn.reduce_pairs(pair_grads, g_offsets, g_pairs, _ALL_COLS if full else _POSE_COLS, g_g)
         g_pose = np.empty((n, 12), dt)
-        kn.project_bwd(m, q, s, w, cam, visible, cst, g_g, g_means, g_quats, g_scales, g_pose)
-        LAST_BUFFER_BYTES["backward"] = sum(a.nbytes for a in (
-            gC, gD, gA, pair_grads, g_g, g_means, g_quats, g_scales, g_pose))
+        if full:
+            g_means = np.empty((n, 3), dt)
+            g_quats = np.empty((n, 4), dt)
+            g_scales = np.empty((n, 3), dt)
+            kn.project_bwd(m, q, s, w, cam, visible, cst, g_g, g_means, g_quats, g_scales, g_pose)
+            bufs = (g_means, g_quats, g_scales)
+        else:
+            kn.project_bwd_pose(m, q, s, w, cam, visible, cst, g_g, g_pose)
+            bufs = ()
+        LAST_BUFFER_BYTES["backward"] = sum(a.nbytes for a in (gC, gD, gA, pair_grads, g_g, g_pose, *bufs))
         # the two reductions in torch: numpy's float64-accumulating sums were ~1 ms here
         gp = torch.from_numpy(g_pose).sum(0, dtype=torch.float64)
         g_w2c = torch.zeros(4, 4, dtype=tdt)
@@ -135,9 +174,15 @@ class RasterizeFast(torch.autograd.Function):
         g_bg = None
         if ctx.needs_input_grad[6]:
             g_bg = (torch.from_numpy(gC) * torch.from_numpy(T)).sum((1, 2), dtype=torch.float64).to(tdt)
-        g_all = torch.from_numpy(g_g)
-        return (torch.from_numpy(g_means), torch.from_numpy(g_quats), torch.from_numpy(g_scales),
-                g_all[:, 5], g_all[:, 6:9], g_w2c, g_bg, None, None, None, None)
+        if full:
+            g_all = torch.from_numpy(g_g)
+            grads = (torch.from_numpy(g_means), torch.from_numpy(g_quats), torch.from_numpy(g_scales),
+                     g_all[:, 5], g_all[:, 6:9])
+        else:
+            grads = (None,) * 5
+        if prof is not None:
+            prof.add_raster_backward(time.perf_counter() - t0)
+        return (*grads, g_w2c, g_bg, None, None, None, None)
 
 
 def rasterize_fast(means, quats, scales, opacities, colors, w2c, K, width: int, height: int,
@@ -148,5 +193,42 @@ def rasterize_fast(means, quats, scales, opacities, colors, w2c, K, width: int, 
         raise TypeError(f"rasterize(impl='fast'): float32 or float64 tensors expected, got {dtype}")
     if background is None:
         background = torch.zeros(3, dtype=dtype)
-    args = [t.to(dtype) for t in (quats, scales, opacities, colors, w2c, background)]
+    args = [t if t.dtype == dtype else t.to(dtype) for t in (quats, scales, opacities, colors, w2c, background)]
     return RasterizeFast.apply(means, *args[:5], args[5], K, width, height, alpha_threshold)
+
+
+def _warm_up_scene(dtype: torch.dtype):
+    """A few Gaussians in front of an identity camera, some overlapping, on a 40×24 image (3×2 tiles,
+    partial edge tiles), so every branch of every kernel is compiled."""
+    g = torch.Generator().manual_seed(0)
+    n = 24
+    z = 1.0 + torch.rand(n, generator=g, dtype=torch.float64)
+    means = torch.stack([(torch.rand(n, generator=g, dtype=torch.float64) - 0.5) * z,
+                         (torch.rand(n, generator=g, dtype=torch.float64) - 0.5) * z * 0.6, z], 1)
+    quats = torch.randn(n, 4, generator=g, dtype=torch.float64)
+    scales = torch.full((n, 3), 0.05, dtype=torch.float64)
+    opac = torch.full((n,), 0.7, dtype=torch.float64)
+    colors = torch.rand(n, 3, generator=g, dtype=torch.float64)
+    w2c = torch.eye(4, dtype=torch.float64)
+    K = torch.tensor([[32.0, 0, 20.0], [0, 32.0, 12.0], [0, 0, 1]], dtype=torch.float64)
+    return [t.to(dtype) for t in (means, quats, scales, opac, colors, w2c)], K
+
+
+def warm_up(dtypes=("float32",)) -> None:
+    """Compile (or load from numba's cache) every kernel signature a render uses, for each dtype in
+    ``dtypes``: forward, the full backward (mapping) and the pose-only backward (tracking).
+
+    The alpha threshold and the image size are data, not part of a signature, so one tiny render per
+    path covers every run of that dtype. Called before any timed loop (``runner.warm_up_kernels``, the
+    benchmarks), so FPS figures exclude JIT.
+    """
+    for name in dtypes:
+        dtype = {"float32": torch.float32, "float64": torch.float64}[str(name).replace("torch.", "")]
+        inputs, K = _warm_up_scene(dtype)
+        with torch.no_grad():
+            rasterize_fast(*inputs, K, 40, 24, 1 / 255)
+        for pose_only in (False, True):
+            leaves = [t.clone().requires_grad_(not pose_only or i == 5) for i, t in enumerate(inputs)]
+            bg = torch.zeros(3, dtype=dtype, requires_grad=True)
+            color, depth, alpha, _ = rasterize_fast(*leaves, K, 40, 24, 1 / 65535, bg)
+            (color.sum() + depth.sum() + alpha.sum()).backward()

@@ -1,0 +1,92 @@
+"""Kernel-level checks of the fast rasterizer: the vectorisable exp, the warm-up (no JIT after it), and the
+pose-only backward (tracking) against the full one and the PyTorch reference."""
+import numpy as np
+import pytest
+from numba import njit
+
+from rawslam_exp.engine.render import _kernels as kn
+
+
+@njit(cache=False, fastmath=kn.FM, error_model="numpy")  # the flags of the kernels that inline it
+def _exp_many(x, cst):
+    out = np.empty_like(x)
+    for i in range(x.shape[0]):
+        out[i] = kn._exp(x[i], cst[kn.C_EXPMIN], cst)
+    return out
+
+
+@pytest.mark.parametrize("dtype,tol", [(np.float32, 2e-7), (np.float64, 1e-9)])
+def test_kernel_exp_is_accurate_in_its_own_dtype(dtype, tol):
+    """exp(x) on [−30, 0] within a few float32 ulp (float32) / 1e-9 (float64), computed in the data dtype."""
+    cst = kn.make_consts(1 / 255, dtype)
+    x = np.concatenate([np.linspace(-30, 0, 20001), -np.logspace(-8, 0, 200), [0.0]]).astype(dtype)
+    got = _exp_many(x, cst)
+    assert got.dtype == dtype
+    want = np.exp(x.astype(np.float64))
+    assert np.max(np.abs(got / want - 1)) < tol
+    assert float(_exp_many(np.array([-60.0], dtype), cst)[0]) == pytest.approx(np.exp(-30.0), rel=tol)  # clamp
+
+
+# ---------------------------------------------------------------------------------------------------------
+# warm-up: no compilation afterwards
+
+def test_second_render_after_warm_up_compiles_nothing():
+    import torch
+    from numba.core import event
+    from numba.core.registry import CPUDispatcher
+
+    from rawslam_exp.bench.raster import make_scene
+    from rawslam_exp.engine.render import fast, rasterize
+
+    fast.warm_up(dtypes=("float32", "float64"))
+    dispatchers = {k: v for k, v in vars(kn).items() if isinstance(v, CPUDispatcher)}
+    before = {k: list(d.signatures) for k, d in dispatchers.items()}
+    with event.install_recorder("numba:compile") as rec:
+        for dtype in (torch.float32, torch.float64):
+            *inputs, K = make_scene(300, 57, 41, dtype, seed=3)    # other size, N and threshold than warm_up's
+            for map_grad in (True, False):                         # mapping (full) and tracking (pose-only)
+                leaves = [t.clone().requires_grad_(map_grad or i == 5) for i, t in enumerate(inputs)]
+                out = rasterize(*leaves, K, 57, 41, alpha_threshold=1 / 255)
+                (out.color.sum() + out.depth.sum() + out.alpha.sum()).backward()
+                assert leaves[5].grad is not None and (leaves[0].grad is not None) == map_grad
+            with torch.no_grad():
+                rasterize(*inputs, K, 57, 41, alpha_threshold=1 / 65535)
+    assert rec.buffer == [], [ev for _, ev in rec.buffer][:3]
+    assert {k: list(d.signatures) for k, d in dispatchers.items()} == before
+    assert before["raster_bwd_pose"] and before["project_bwd_pose"]      # warm_up did reach both paths
+
+
+# ---------------------------------------------------------------------------------------------------------
+# pose-only backward (tracking) = full backward's pose gradient = reference
+
+@pytest.mark.parametrize("thr", [1 / 255, 1 / 65535], ids=["thr255", "thr65535"])
+@pytest.mark.parametrize("w,h,n,seed", [(37, 29, 120, 1), (64, 48, 400, 2), (13, 70, 60, 3)])
+def test_pose_only_backward_matches_full_and_reference(w, h, n, seed, thr):
+    import torch
+
+    from rawslam_exp.bench.raster import make_scene
+    from rawslam_exp.engine.camera import apply_pose_delta
+    from rawslam_exp.engine.render import rasterize
+
+    dt = torch.float64
+    *inputs, K = make_scene(n, w, h, dt, seed=seed)
+    g = torch.Generator().manual_seed(seed)
+    wc, wd, wa = (torch.randn(s, generator=g, dtype=dt) for s in ((3, h, w), (1, h, w), (1, h, w)))
+    bg = torch.tensor([0.2, 0.1, 0.3], dtype=dt)
+
+    def pose_grad(impl, map_grad):
+        leaves = [t.clone().requires_grad_(map_grad) for t in inputs[:5]]
+        tau = torch.zeros(6, dtype=dt, requires_grad=True)
+        out = rasterize(*leaves, apply_pose_delta(inputs[5], tau), K, w, h, alpha_threshold=thr, impl=impl,
+                        background=bg)
+        ((out.color * wc).sum() + (out.depth * wd).sum() + (out.alpha * wa).sum()).backward()
+        assert all((t.grad is not None) == map_grad for t in leaves)
+        return tau.grad, out
+
+    g_pose, o_pose = pose_grad("fast", False)
+    g_full, o_full = pose_grad("fast", True)
+    g_ref, o_ref = pose_grad("reference", False)
+    assert torch.equal(o_pose.color, o_full.color)
+    assert float((g_pose - g_full).norm() / g_full.norm()) < 1e-12
+    assert float((g_pose - g_ref).norm() / g_ref.norm()) < 1e-6
+    assert float((o_pose.color - o_ref.color).detach().norm() / o_ref.color.detach().norm()) < 1e-6
