@@ -90,3 +90,50 @@ def test_pose_only_backward_matches_full_and_reference(w, h, n, seed, thr):
     assert float((g_pose - g_full).norm() / g_full.norm()) < 1e-12
     assert float((g_pose - g_ref).norm() / g_ref.norm()) < 1e-6
     assert float((o_pose.color - o_ref.color).detach().norm() / o_ref.color.detach().norm()) < 1e-6
+
+
+# ---------------------------------------------------------------------------------------------------------
+# per-phase profile: attributes time to tracking / mapping without changing what is computed
+
+def test_profile_attributes_phases_and_changes_nothing():
+    import torch
+
+    from rawslam_exp.bench.raster import make_scene
+    from rawslam_exp.engine.camera import apply_pose_delta
+    from rawslam_exp.engine.render import profile, rasterize
+
+    *inputs, K = make_scene(200, 40, 30, torch.float64, seed=4)
+    target = torch.rand(3, 30, 40, generator=torch.Generator().manual_seed(0), dtype=torch.float64)
+
+    def loop():
+        tau = torch.zeros(6, dtype=torch.float64, requires_grad=True)
+        means = inputs[0].clone().requires_grad_(True)
+        opt_t, opt_m = torch.optim.Adam([tau], lr=1e-3), torch.optim.Adam([means], lr=1e-3)
+        for _ in range(3):                                  # tracking: frozen map, pose only
+            out = rasterize(*inputs[:5], apply_pose_delta(inputs[5], tau), K, 40, 30, alpha_threshold=1 / 255)
+            opt_t.zero_grad()
+            (out.color - target).abs().mean().backward()
+            opt_t.step()
+        for _ in range(2):                                  # mapping: two views per iteration
+            loss = sum((rasterize(means, *inputs[1:5], w, K, 40, 30, alpha_threshold=1 / 255).color
+                        - target).abs().mean() for w in (inputs[5], apply_pose_delta(inputs[5], tau.detach())))
+            opt_m.zero_grad()
+            loss.backward()
+            opt_m.step()
+        with torch.no_grad():
+            rasterize(means, *inputs[1:], K, 40, 30, alpha_threshold=1 / 255)
+        return tau.detach().clone(), means.detach().clone()
+
+    plain = loop()
+    original_backward = torch.Tensor.backward
+    with profile.profiling() as prof:
+        assert torch.Tensor.backward is not original_backward
+        profiled = loop()
+    assert profile.active() is None and torch.Tensor.backward is original_backward
+    assert all(torch.equal(a, b) for a, b in zip(plain, profiled))
+    assert prof.iterations == {"tracking": 3, "mapping": 2, "no_grad": 0}
+    assert prof.renders == {"tracking": 3, "mapping": 4, "no_grad": 1}
+    for phase in ("tracking", "mapping"):
+        assert all(prof.seconds[phase][part] > 0 for part in profile.PARTS), (phase, prof.seconds[phase])
+    ms = prof.per_iteration_ms("tracking", phase_total_s=10.0)
+    assert ms["total"] == pytest.approx(1e4 / 3) and ms["bookkeeping"] < ms["total"]

@@ -1,7 +1,13 @@
-"""``python -m rawslam_exp.bench slam [--json FILE]``: end-to-end SLAM throughput of ours-HDR vs vanilla-HDR.
+"""``python -m rawslam_exp.bench slam [--json FILE] [--profile]``: end-to-end SLAM throughput of ours-HDR vs
+vanilla-HDR.
 
 FPS = frames / (tracking + mapping wall time), JIT excluded (the kernels are compiled or loaded from numba's
 cache before the clock starts), measured for both methods in one invocation so their ratio is fair.
+
+``--profile``: also the per-phase table (``engine.render.profile``): for tracking and mapping iterations
+separately, ms per iteration in rasterizer forward, loss forward, rasterizer backward, the rest of the
+backward, optimiser step and bookkeeping (the phase's wall time minus those), iterations per frame and the
+thread setup. The hooks are perf_counter reads; FPS with ``--profile`` is within noise of FPS without.
 """
 from __future__ import annotations
 
@@ -19,7 +25,37 @@ METHODS = ("ours_hdr", "vanilla_hdr")
 SIZES = {"smoke": ["debug=smoke"], "default": []}
 
 
-def measure(method: str, size: str, *, scene: str, frames: int | None, seed: int = 0) -> dict:
+def threads_info() -> dict:
+    import os
+
+    import numba
+
+    try:
+        layer = numba.threading_layer()
+    except ValueError:
+        layer = "not initialised"
+    return {"torch_threads": torch.get_num_threads(), "numba_threads": numba.get_num_threads(),
+            "numba_threading_layer": layer, "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY", "")}
+
+
+def phase_table(prof, res, n_frames: int) -> dict:
+    """The per-phase profile of one run: ms per iteration of each part, iterations and renders per frame."""
+    totals = {"tracking": res.tracking_s, "mapping": res.mapping_s}
+    out = {}
+    for phase, total in totals.items():
+        row = {k: round(v, 3) for k, v in prof.per_iteration_ms(phase, total).items()}
+        row["iterations"] = prof.iterations[phase]
+        row["iterations_per_frame"] = round(prof.iterations[phase] / max(1, n_frames), 2)
+        row["renders_per_iteration"] = round(prof.renders[phase] / max(1, prof.iterations[phase]), 2)
+        out[phase] = row
+    out["no_grad_renders"] = {"count": prof.renders["no_grad"],
+                              "ms_each": round(1e3 * prof.seconds["no_grad"]["raster_fwd"]
+                                               / max(1, prof.renders["no_grad"]), 3)}
+    return out
+
+
+def measure(method: str, size: str, *, scene: str, frames: int | None, seed: int = 0,
+            profile: bool = False) -> dict:
     from backbones import make_backbone
     from rawslam_exp.config import compose
     from rawslam_exp.eval.trajectory import ate
@@ -35,17 +71,49 @@ def measure(method: str, size: str, *, scene: str, frames: int | None, seed: int
         sc.preload()  # decode (or map the cache) outside the timed loop
     warm_up_kernels(cfg)
     backbone = make_backbone(str(cfg.backbone.name), cfg, scene_info(sc), seed)
-    t0 = time.perf_counter()
-    early = run_frames(cfg, sc, backbone, progress=True, label=f"{method}/{size}")
-    wall = time.perf_counter() - t0
+    from contextlib import nullcontext
+
+    from rawslam_exp.engine.render.profile import profiling
+
+    with profiling() if profile else nullcontext() as prof:
+        t0 = time.perf_counter()
+        early = run_frames(cfg, sc, backbone, progress=True, label=f"{method}/{size}")
+        wall = time.perf_counter() - t0
     res = backbone.result()
     n = res.n_frames
     err = ate(np.asarray(sc.gt_c2w)[res.frame_indices], res.est_c2w).rmse_cm if n >= 3 and res.finite else None
-    return {"method": method, "scene": scene, "size": size, "width": sc.width, "height": sc.height, "n_frames": n,
+    case = {"method": method, "scene": scene, "size": size, "width": sc.width, "height": sc.height, "n_frames": n,
             "fps": n / max(1e-9, res.tracking_s + res.mapping_s), "wall_fps": n / wall,
             "tracking_ms_per_frame": 1e3 * res.tracking_s / max(1, n),
             "mapping_ms_per_frame": 1e3 * res.mapping_s / max(1, n), "ate_rmse_cm": err,
-            "n_gaussians": res.n_gaussians, "n_keyframes": len(res.keyframes), "early_stop": early}
+            "n_gaussians": res.n_gaussians, "n_keyframes": len(res.keyframes), "early_stop": early,
+            **threads_info()}
+    if profile:
+        case["profile"] = phase_table(prof, res, n)
+    return case
+
+
+PROFILE_COLS = (("raster_fwd", "r.fwd"), ("loss_fwd", "loss"), ("raster_bwd", "r.bwd"),
+                ("backward_rest", "bwd rest"), ("optimizer_step", "step"), ("bookkeeping", "other"),
+                ("total", "total"))
+
+
+def print_profile(cases) -> None:
+    table = Table(title="per-phase profile, ms per iteration (r. = rasterizer, loss = loss forward, "
+                        "other = bookkeeping)")
+    for col in ("method", "size", "phase", *(c for _, c in PROFILE_COLS), "it/frame", "renders/it"):
+        table.add_column(col, justify="left" if col in ("method", "size", "phase") else "right")
+    for c in cases:
+        for phase in ("tracking", "mapping"):
+            row = c["profile"][phase]
+            table.add_row(c["method"], c["size"], phase, *(f"{row[k]:.2f}" for k, _ in PROFILE_COLS),
+                          f"{row['iterations_per_frame']:.1f}", f"{row['renders_per_iteration']:.1f}")
+    console.print(table)
+    c = cases[0]
+    console.print(f"threads: torch {c['torch_threads']}, numba {c['numba_threads']} "
+                  f"(layer {c['numba_threading_layer']}), OMP_WAIT_POLICY={c['omp_wait_policy'] or 'unset'}; "
+                  "bookkeeping = phase wall time minus the other parts (pose folding, convergence tests, "
+                  "densification, pruning, no-grad renders)")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -55,11 +123,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sizes", default="smoke,default", help="comma list of: smoke, default")
     ap.add_argument("--frames", type=int, default=None,
                     help="cap the default-size run at this many frames (default: the whole scene)")
+    ap.add_argument("--profile", action="store_true",
+                    help="also time each part of the tracking and mapping iterations (per-phase table)")
+    ap.add_argument("--methods", default=",".join(METHODS), help=f"comma list of methods (default {','.join(METHODS)})")
     args = ap.parse_args(argv)
     cases = []
     for size in args.sizes.split(","):
-        for method in METHODS:
-            cases.append(measure(method, size, scene=args.scene, frames=args.frames if size == "default" else None))
+        for method in args.methods.split(","):
+            cases.append(measure(method, size, scene=args.scene, frames=args.frames if size == "default" else None,
+                                 profile=args.profile))
     table = Table(title=f"SLAM throughput ({torch.get_num_threads()} threads)")
     for col in ("method", "size", "WxH", "frames", "fps", "track ms/f", "map ms/f", "ATE cm"):
         table.add_column(col)
@@ -68,12 +140,14 @@ def main(argv: list[str] | None = None) -> int:
                       f"{c['tracking_ms_per_frame']:.0f}", f"{c['mapping_ms_per_frame']:.0f}",
                       "-" if c["ate_rmse_cm"] is None else f"{c['ate_rmse_cm']:.2f}")
     console.print(table)
+    if args.profile:
+        print_profile(cases)
     for size in args.sizes.split(","):
         by = {c["method"]: c for c in cases if c["size"] == size}
-        if len(by) == 2:
+        if {"ours_hdr", "vanilla_hdr"} <= set(by):
             console.print(f"{size}: FPS ours_hdr / vanilla_hdr = "
                           f"{by['ours_hdr']['fps'] / by['vanilla_hdr']['fps']:.2f} (paper: 1.22 / 1.08 = 1.13)")
     if args.json:
         with open(args.json, "w") as fh:
-            json.dump({"threads": torch.get_num_threads(), "cases": cases}, fh, indent=2)
+            json.dump({"threads": torch.get_num_threads(), **threads_info(), "cases": cases}, fh, indent=2)
     return 0
