@@ -353,15 +353,16 @@ def raster_fwd(p2d, ext, opac, colors, tile_offsets, tile_gids, width, height, c
         y0 = tyi * TILE
         x1 = min(x0 + TILE, width)
         y1 = min(y0 + TILE, height)
-        # all per-pixel state in one flat array, rows of 256: T, C0, C1, C2, D, done, n_contrib
+        # all per-pixel state in one flat array, rows of 256: T, C0, C1, C2, D, (unused), n_contrib.
+        # A pixel that has stopped keeps its T with the sign flipped (T > 0 is "still compositing"), so
+        # the done flag costs no store of its own.
         st = np.zeros(7 * SROW, p2d.dtype)
         ndone = zero
         for i in range(SROW):
             st[i] = one
         for i in range(TILE_PIX):
             if (i % TILE) >= x1 - x0 or (i // TILE) >= y1 - y0:
-                st[5 * SROW + i] = one            # outside the image: never composited
-                ndone += one
+                ndone += one                      # outside the image: never visited (inwin, row range)
         kf = zero
         for k in range(tile_offsets[t], tile_offsets[t + 1]):
             kf += one
@@ -392,10 +393,9 @@ def raster_fwd(p2d, ext, opac, colors, tile_offsets, tile_gids, width, height, c
                         power = nhalf * (a * dx * dx + cyy) - b * dx * dy
                         al = min(amax, o * _exp(power, emin, cst))
                         T = st[i]
-                        dn = st[i + _U5]
                         ncv = st[i + _U6]
                         tT = T * (one - al)
-                        ok = inwin & (power <= zero) & (al >= thr) & (dn == zero)
+                        ok = inwin & (power <= zero) & (al >= thr) & (T > zero)
                         stop = ok & (tT < tstop)
                         add = ok & (tT >= tstop)
                         w = al * T if add else zero
@@ -403,8 +403,10 @@ def raster_fwd(p2d, ext, opac, colors, tile_offsets, tile_gids, width, height, c
                         st[i + _U2] += w * c1
                         st[i + _U3] += w * c2
                         st[i + _U4] += w * z
-                        st[i] = tT if add else T
-                        st[i + _U5] = one if stop else dn
+                        # an unconditional store of a value equal to the select (T·1 = T, T·−1 marks the
+                        # stop): a select between the new and the loaded value becomes a masked store,
+                        # which is slow on AMD cores (one is left: the contributor count)
+                        st[i] = T * ((one - al) if add else (-one if stop else one))
                         st[i + _U6] = kf if add else ncv
                         cnt += one if stop else zero
             ndone += cnt
@@ -413,7 +415,7 @@ def raster_fwd(p2d, ext, opac, colors, tile_offsets, tile_gids, width, height, c
         for py in range(y0, y1):
             for px in range(x0, x1):
                 i = (py - y0) * TILE + (px - x0)
-                T = st[i]
+                T = abs(st[i])                    # stopped pixels carry −T
                 out_color[0, py, px] = st[SROW + i] + T * bg[0]
                 out_color[1, py, px] = st[2 * SROW + i] + T * bg[1]
                 out_color[2, py, px] = st[3 * SROW + i] + T * bg[2]
@@ -537,7 +539,7 @@ def _raster_bwd_tile(t, p2d, ext, opac, colors, tile_offsets, tile_gids, width, 
                     st[_A3 + li] -= gp * (dx * dy)
                     st[_A4 + li] += gp * (nhalf * dy * dy)
                     st[i + _U] = q + dotc * ws
-                    st[i] = T if ok else T0
+                    st[i] = T0 * (iom if ok else one)     # = T if ok else T0, as an unmasked store
         for j in range(N_ACC):
             if full or j < 5 or j == 9:
                 acc = zero
@@ -571,17 +573,30 @@ def raster_bwd_pose(p2d, ext, opac, colors, tile_offsets, tile_gids, width, heig
 
 
 @njit(parallel=True, cache=True, error_model="numpy")
-def reduce_pairs(pair_grads, g_offsets, g_pairs, cols, out):
-    """Sum each Gaussian's per-pair gradient rows (Gaussian-major map, so no atomics), columns ``cols``
-    only (the others of ``out`` are zeroed)."""
+def reduce_pairs(pair_grads, g_offsets, g_pairs, out):
+    """Sum each Gaussian's per-pair gradient rows (Gaussian-major map, so no atomics)."""
     n = out.shape[0]
     for g in prange(n):
-        for k in range(out.shape[1]):
+        for k in range(10):
             out[g, k] = 0
         for q in range(g_offsets[g], g_offsets[g + 1]):
             p = g_pairs[q]
-            for k in cols:
+            for k in range(10):
                 out[g, k] += pair_grads[p, k]
+
+
+@njit(parallel=True, cache=True, error_model="numpy")
+def reduce_pairs_pose(pair_grads, g_offsets, g_pairs, out):
+    """reduce_pairs of the columns raster_bwd_pose writes (u, v, a, b, c: 0–4; z: 9); 5–8 are zeroed."""
+    n = out.shape[0]
+    for g in prange(n):
+        for k in range(10):
+            out[g, k] = 0
+        for q in range(g_offsets[g], g_offsets[g + 1]):
+            p = g_pairs[q]
+            for k in range(5):
+                out[g, k] += pair_grads[p, k]
+            out[g, 9] += pair_grads[p, 9]
 
 
 @njit(inline="always", error_model="numpy")

@@ -77,10 +77,6 @@ def _np(t: torch.Tensor, dtype) -> np.ndarray:
     return np.ascontiguousarray(t.detach().numpy().astype(dtype, copy=False))
 
 
-_POSE_COLS = np.array([0, 1, 2, 3, 4, 9], np.int64)    # u, v, a, b, c, z: what the pose gradient needs
-_ALL_COLS = np.arange(10, dtype=np.int64)
-
-
 class RasterizeFast(torch.autograd.Function):
     """autograd wrapper: inputs means, quats, scales, opacities, colors, w2c, background.
 
@@ -154,7 +150,7 @@ class RasterizeFast(torch.autograd.Function):
                 p2d, ext, o, c, tile_offsets, tile_gids, width, height, cst, coords, bg, T, nc, gC, gD, gA,
                 pair_grads)
         g_g = np.empty((n, 10), dt)
-        kn.reduce_pairs(pair_grads, g_offsets, g_pairs, _ALL_COLS if full else _POSE_COLS, g_g)
+        (kn.reduce_pairs if full else kn.reduce_pairs_pose)(pair_grads, g_offsets, g_pairs, g_g)
         g_pose = np.empty((n, 12), dt)
         if full:
             g_means = np.empty((n, 3), dt)
