@@ -405,9 +405,9 @@ def raster_fwd(p2d, ext, opac, colors, tile_offsets, tile_gids, width, height, c
                         st[i + _U4] += w * z
                         # an unconditional store of a value equal to the select (T·1 = T, T·−1 marks the
                         # stop): a select between the new and the loaded value becomes a masked store,
-                        # which is slow on AMD cores (one is left: the contributor count)
+                        # which is slow on AMD cores; the contributor count likewise as an add
                         st[i] = T * ((one - al) if add else (-one if stop else one))
-                        st[i + _U6] = kf if add else ncv
+                        st[i + _U6] = ncv + ((kf - ncv) if add else zero)   # exact: small integers
                         cnt += one if stop else zero
             ndone += cnt
             if ndone >= TILE_PIX:
