@@ -642,138 +642,137 @@ def _project_bwd_chunk(ch, n_chunks, means, quats, scales, w2c, R, cam, visible,
     fx, fy = cam[0], cam[1]
     lxp, lxn, lyp, lyn = cam[4], cam[5], cam[6], cam[7]
     one, two, zero, half = cst[C_ONE], cst[C_TWO], cst[C_ZERO], cst[C_HALF]
-    if True:
-        # scratch matrices once per chunk, not per Gaussian
-        Rq = np.empty((3, 3), dt)
-        M = np.empty((3, 3), dt)
-        Sig = np.empty((3, 3), dt)
-        RS = np.empty((3, 3), dt)
-        Sc = np.empty((3, 3), dt)
-        J = np.zeros((2, 3), dt)
-        JS = np.empty((2, 3), dt)
-        G2 = np.empty((2, 2), dt)
-        G2J = np.empty((2, 3), dt)
-        gSc = np.empty((3, 3), dt)
-        gJ = np.empty((2, 3), dt)
-        gR = np.empty((3, 3), dt)
-        tmp = np.empty((3, 3), dt)
-        gSig = np.empty((3, 3), dt)
-        gM = np.empty((3, 3), dt)
-        G = np.empty((3, 3), dt)
-        lo = ch * n // n_chunks
-        hi = (ch + 1) * n // n_chunks
-        for i in range(lo, hi):
-            if full:
-                for k in range(3):
-                    g_means[i, k] = zero
-                    g_scales[i, k] = zero
-                for k in range(4):
-                    g_quats[i, k] = zero
-            for k in range(12):
-                g_pose[i, k] = zero
-            if not visible[i]:
-                continue
-            m0, m1, m2 = means[i, 0], means[i, 1], means[i, 2]
-            px = R[0, 0] * m0 + R[0, 1] * m1 + R[0, 2] * m2 + w2c[0, 3]
-            py = R[1, 0] * m0 + R[1, 1] * m1 + R[1, 2] * m2 + w2c[1, 3]
-            pz = R[2, 0] * m0 + R[2, 1] * m1 + R[2, 2] * m2 + w2c[2, 3]
-            qw, qx, qy, qz = quats[i, 0], quats[i, 1], quats[i, 2], quats[i, 3]
-            qn = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-            qw, qx, qy, qz = qw / qn, qx / qn, qy / qn, qz / qn
-            Rq[0, 0] = one - two * (qy * qy + qz * qz)
-            Rq[0, 1] = two * (qx * qy - qw * qz)
-            Rq[0, 2] = two * (qx * qz + qw * qy)
-            Rq[1, 0] = two * (qx * qy + qw * qz)
-            Rq[1, 1] = one - two * (qx * qx + qz * qz)
-            Rq[1, 2] = two * (qy * qz - qw * qx)
-            Rq[2, 0] = two * (qx * qz - qw * qy)
-            Rq[2, 1] = two * (qy * qz + qw * qx)
-            Rq[2, 2] = one - two * (qx * qx + qy * qy)
-            for r in range(3):
-                for c in range(3):
-                    M[r, c] = Rq[r, c] * scales[i, c]     # M = Rq S, Σ = M Mᵀ
-            _mmT(M, M, Sig)
-            _mm(R, Sig, RS)                              # R Σ
-            _mmT(RS, R, Sc)                              # Σ_c = R Σ Rᵀ
-            rz = one / pz
-            rz2 = rz * rz
-            xr, yr = px * rz, py * rz
-            x_in = (xr >= -lxn) and (xr <= lxp)
-            y_in = (yr >= -lyn) and (yr <= lyp)
-            tx = pz * min(max(xr, -lxn), lxp)
-            ty = pz * min(max(yr, -lyn), lyp)
-            J[0, 0] = fx * rz
-            J[0, 2] = -fx * tx * rz2
-            J[1, 1] = fy * rz
-            J[1, 2] = -fy * ty * rz2
-            _mm(J, Sc, JS)
-            A = JS[0, 0] * J[0, 0] + JS[0, 1] * J[0, 1] + JS[0, 2] * J[0, 2] + cst[C_EPS2D]
-            B = JS[0, 0] * J[1, 0] + JS[0, 1] * J[1, 1] + JS[0, 2] * J[1, 2]
-            C = JS[1, 0] * J[1, 0] + JS[1, 1] * J[1, 1] + JS[1, 2] * J[1, 2] + cst[C_EPS2D]
-            det = A * C - B * B
-            # conic P = Σ2⁻¹; dL/dΣ2 = −P Gp P with Gp the symmetric gradient of P (b sits twice in P)
-            pa, pb, pc = C / det, -B / det, A / det
-            ga, gb, gc = g2d[i, 2], g2d[i, 3] * half, g2d[i, 4]
-            t00 = pa * ga + pb * gb
-            t01 = pa * gb + pb * gc
-            t10 = pb * ga + pc * gb
-            t11 = pb * gb + pc * gc
-            G2[0, 0] = -(t00 * pa + t01 * pb)
-            G2[0, 1] = -(t00 * pb + t01 * pc)
-            G2[1, 0] = -(t10 * pa + t11 * pb)
-            G2[1, 1] = -(t10 * pb + t11 * pc)
-            _mm(G2, J, G2J)
-            _mTm(J, G2J, gSc)                            # dL/dΣ_c = Jᵀ G2 J
-            _mm(G2J, Sc, gJ)                             # dL/dJ = 2 G2 J Σ_c
-            gx = g2d[i, 0] * fx * rz
-            gy = g2d[i, 1] * fy * rz
-            gz = -(g2d[i, 0] * fx * px + g2d[i, 1] * fy * py) * rz2 + g2d[i, 9]
-            gz += two * (-fx * rz2 * gJ[0, 0] - fy * rz2 * gJ[1, 1] + two * fx * tx * rz2 * rz * gJ[0, 2]
-                         + two * fy * ty * rz2 * rz * gJ[1, 2])
-            gtx = -two * fx * rz2 * gJ[0, 2]
-            gty = -two * fy * rz2 * gJ[1, 2]
-            if x_in:
-                gx += gtx
-            else:
-                gz += gtx * (tx * rz)
-            if y_in:
-                gy += gty
-            else:
-                gz += gty * (ty * rz)
-            if full:
-                for k in range(3):                       # p_c = R m + t
-                    g_means[i, k] = R[0, k] * gx + R[1, k] * gy + R[2, k] * gz
-            _mm(gSc, RS, gR)                             # dL/dR from Σ_c = R Σ Rᵀ: 2 gΣc R Σ
+    # scratch matrices once per chunk, not per Gaussian
+    Rq = np.empty((3, 3), dt)
+    M = np.empty((3, 3), dt)
+    Sig = np.empty((3, 3), dt)
+    RS = np.empty((3, 3), dt)
+    Sc = np.empty((3, 3), dt)
+    J = np.zeros((2, 3), dt)
+    JS = np.empty((2, 3), dt)
+    G2 = np.empty((2, 2), dt)
+    G2J = np.empty((2, 3), dt)
+    gSc = np.empty((3, 3), dt)
+    gJ = np.empty((2, 3), dt)
+    gR = np.empty((3, 3), dt)
+    tmp = np.empty((3, 3), dt)
+    gSig = np.empty((3, 3), dt)
+    gM = np.empty((3, 3), dt)
+    G = np.empty((3, 3), dt)
+    lo = ch * n // n_chunks
+    hi = (ch + 1) * n // n_chunks
+    for i in range(lo, hi):
+        if full:
+            for k in range(3):
+                g_means[i, k] = zero
+                g_scales[i, k] = zero
+            for k in range(4):
+                g_quats[i, k] = zero
+        for k in range(12):
+            g_pose[i, k] = zero
+        if not visible[i]:
+            continue
+        m0, m1, m2 = means[i, 0], means[i, 1], means[i, 2]
+        px = R[0, 0] * m0 + R[0, 1] * m1 + R[0, 2] * m2 + w2c[0, 3]
+        py = R[1, 0] * m0 + R[1, 1] * m1 + R[1, 2] * m2 + w2c[1, 3]
+        pz = R[2, 0] * m0 + R[2, 1] * m1 + R[2, 2] * m2 + w2c[2, 3]
+        qw, qx, qy, qz = quats[i, 0], quats[i, 1], quats[i, 2], quats[i, 3]
+        qn = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+        qw, qx, qy, qz = qw / qn, qx / qn, qy / qn, qz / qn
+        Rq[0, 0] = one - two * (qy * qy + qz * qz)
+        Rq[0, 1] = two * (qx * qy - qw * qz)
+        Rq[0, 2] = two * (qx * qz + qw * qy)
+        Rq[1, 0] = two * (qx * qy + qw * qz)
+        Rq[1, 1] = one - two * (qx * qx + qz * qz)
+        Rq[1, 2] = two * (qy * qz - qw * qx)
+        Rq[2, 0] = two * (qx * qz - qw * qy)
+        Rq[2, 1] = two * (qy * qz + qw * qx)
+        Rq[2, 2] = one - two * (qx * qx + qy * qy)
+        for r in range(3):
             for c in range(3):
-                g_pose[i, c] = two * gR[0, c] + gx * means[i, c]
-                g_pose[i, 3 + c] = two * gR[1, c] + gy * means[i, c]
-                g_pose[i, 6 + c] = two * gR[2, c] + gz * means[i, c]
-            g_pose[i, 9] = gx
-            g_pose[i, 10] = gy
-            g_pose[i, 11] = gz
-            if not full:
-                continue                                 # the pose needs nothing below
-            _mTm(R, gSc, tmp)
-            _mm(tmp, R, gSig)                            # dL/dΣ = Rᵀ gΣc R
-            _mm(gSig, M, gM)                             # dL/dM = 2 gΣ M (factor 2 below)
-            for r in range(3):
-                for c in range(3):
-                    G[r, c] = two * gM[r, c] * scales[i, c]
+                M[r, c] = Rq[r, c] * scales[i, c]     # M = Rq S, Σ = M Mᵀ
+        _mmT(M, M, Sig)
+        _mm(R, Sig, RS)                              # R Σ
+        _mmT(RS, R, Sc)                              # Σ_c = R Σ Rᵀ
+        rz = one / pz
+        rz2 = rz * rz
+        xr, yr = px * rz, py * rz
+        x_in = (xr >= -lxn) and (xr <= lxp)
+        y_in = (yr >= -lyn) and (yr <= lyp)
+        tx = pz * min(max(xr, -lxn), lxp)
+        ty = pz * min(max(yr, -lyn), lyp)
+        J[0, 0] = fx * rz
+        J[0, 2] = -fx * tx * rz2
+        J[1, 1] = fy * rz
+        J[1, 2] = -fy * ty * rz2
+        _mm(J, Sc, JS)
+        A = JS[0, 0] * J[0, 0] + JS[0, 1] * J[0, 1] + JS[0, 2] * J[0, 2] + cst[C_EPS2D]
+        B = JS[0, 0] * J[1, 0] + JS[0, 1] * J[1, 1] + JS[0, 2] * J[1, 2]
+        C = JS[1, 0] * J[1, 0] + JS[1, 1] * J[1, 1] + JS[1, 2] * J[1, 2] + cst[C_EPS2D]
+        det = A * C - B * B
+        # conic P = Σ2⁻¹; dL/dΣ2 = −P Gp P with Gp the symmetric gradient of P (b sits twice in P)
+        pa, pb, pc = C / det, -B / det, A / det
+        ga, gb, gc = g2d[i, 2], g2d[i, 3] * half, g2d[i, 4]
+        t00 = pa * ga + pb * gb
+        t01 = pa * gb + pb * gc
+        t10 = pb * ga + pc * gb
+        t11 = pb * gb + pc * gc
+        G2[0, 0] = -(t00 * pa + t01 * pb)
+        G2[0, 1] = -(t00 * pb + t01 * pc)
+        G2[1, 0] = -(t10 * pa + t11 * pb)
+        G2[1, 1] = -(t10 * pb + t11 * pc)
+        _mm(G2, J, G2J)
+        _mTm(J, G2J, gSc)                            # dL/dΣ_c = Jᵀ G2 J
+        _mm(G2J, Sc, gJ)                             # dL/dJ = 2 G2 J Σ_c
+        gx = g2d[i, 0] * fx * rz
+        gy = g2d[i, 1] * fy * rz
+        gz = -(g2d[i, 0] * fx * px + g2d[i, 1] * fy * py) * rz2 + g2d[i, 9]
+        gz += two * (-fx * rz2 * gJ[0, 0] - fy * rz2 * gJ[1, 1] + two * fx * tx * rz2 * rz * gJ[0, 2]
+                     + two * fy * ty * rz2 * rz * gJ[1, 2])
+        gtx = -two * fx * rz2 * gJ[0, 2]
+        gty = -two * fy * rz2 * gJ[1, 2]
+        if x_in:
+            gx += gtx
+        else:
+            gz += gtx * (tx * rz)
+        if y_in:
+            gy += gty
+        else:
+            gz += gty * (ty * rz)
+        if full:
+            for k in range(3):                       # p_c = R m + t
+                g_means[i, k] = R[0, k] * gx + R[1, k] * gy + R[2, k] * gz
+        _mm(gSc, RS, gR)                             # dL/dR from Σ_c = R Σ Rᵀ: 2 gΣc R Σ
+        for c in range(3):
+            g_pose[i, c] = two * gR[0, c] + gx * means[i, c]
+            g_pose[i, 3 + c] = two * gR[1, c] + gy * means[i, c]
+            g_pose[i, 6 + c] = two * gR[2, c] + gz * means[i, c]
+        g_pose[i, 9] = gx
+        g_pose[i, 10] = gy
+        g_pose[i, 11] = gz
+        if not full:
+            continue                                 # the pose needs nothing below
+        _mTm(R, gSc, tmp)
+        _mm(tmp, R, gSig)                            # dL/dΣ = Rᵀ gΣc R
+        _mm(gSig, M, gM)                             # dL/dM = 2 gΣ M (factor 2 below)
+        for r in range(3):
             for c in range(3):
-                g_scales[i, c] = two * (gM[0, c] * Rq[0, c] + gM[1, c] * Rq[1, c] + gM[2, c] * Rq[2, c])
-            dw = two * (-qz * G[0, 1] + qy * G[0, 2] + qz * G[1, 0] - qx * G[1, 2] - qy * G[2, 0]
-                        + qx * G[2, 1])
-            dx = two * (qy * G[0, 1] + qz * G[0, 2] + qy * G[1, 0] - two * qx * G[1, 1] - qw * G[1, 2]
-                        + qz * G[2, 0] + qw * G[2, 1] - two * qx * G[2, 2])
-            dy = two * (-two * qy * G[0, 0] + qx * G[0, 1] + qw * G[0, 2] + qx * G[1, 0] + qz * G[1, 2]
-                        - qw * G[2, 0] + qz * G[2, 1] - two * qy * G[2, 2])
-            dz = two * (-two * qz * G[0, 0] - qw * G[0, 1] + qx * G[0, 2] + qw * G[1, 0] - two * qz * G[1, 1]
-                        + qy * G[1, 2] + qx * G[2, 0] + qy * G[2, 1])
-            dot = qw * dw + qx * dx + qy * dy + qz * dz
-            g_quats[i, 0] = (dw - qw * dot) / qn
-            g_quats[i, 1] = (dx - qx * dot) / qn
-            g_quats[i, 2] = (dy - qy * dot) / qn
-            g_quats[i, 3] = (dz - qz * dot) / qn
+                G[r, c] = two * gM[r, c] * scales[i, c]
+        for c in range(3):
+            g_scales[i, c] = two * (gM[0, c] * Rq[0, c] + gM[1, c] * Rq[1, c] + gM[2, c] * Rq[2, c])
+        dw = two * (-qz * G[0, 1] + qy * G[0, 2] + qz * G[1, 0] - qx * G[1, 2] - qy * G[2, 0]
+                    + qx * G[2, 1])
+        dx = two * (qy * G[0, 1] + qz * G[0, 2] + qy * G[1, 0] - two * qx * G[1, 1] - qw * G[1, 2]
+                    + qz * G[2, 0] + qw * G[2, 1] - two * qx * G[2, 2])
+        dy = two * (-two * qy * G[0, 0] + qx * G[0, 1] + qw * G[0, 2] + qx * G[1, 0] + qz * G[1, 2]
+                    - qw * G[2, 0] + qz * G[2, 1] - two * qy * G[2, 2])
+        dz = two * (-two * qz * G[0, 0] - qw * G[0, 1] + qx * G[0, 2] + qw * G[1, 0] - two * qz * G[1, 1]
+                    + qy * G[1, 2] + qx * G[2, 0] + qy * G[2, 1])
+        dot = qw * dw + qx * dx + qy * dy + qz * dz
+        g_quats[i, 0] = (dw - qw * dot) / qn
+        g_quats[i, 1] = (dx - qx * dot) / qn
+        g_quats[i, 2] = (dy - qy * dot) / qn
+        g_quats[i, 3] = (dz - qz * dot) / qn
 
 
 @njit(parallel=True, cache=True, error_model="numpy")
