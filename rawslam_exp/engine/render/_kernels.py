@@ -7,12 +7,16 @@ Conventions are those of ``reference.py``; the step names follow it.
 Layout of the per-Gaussian projection record ``p2d`` (N, 7): u, v, conic a, b, c, camera z, radius;
 ``ext`` (N, 2): half-widths of the alpha ≥ threshold ellipse (−1: the Gaussian never reaches it).
 
-What makes the compositing loops fast (measured on the 2-core AVX-512 dev machine): each (tile,
-Gaussian) pair visits only the 8-pixel row chunks of its alpha ≥ threshold ellipse's bounding box; the
-lane loop has a fixed trip count of 8, reads nothing but one flat per-pixel state array (indexed with
-unsigned integers, so numba emits no negative-index wraparound), uses a polynomial exp and selects
-instead of branches, and the kernels use ``error_model="numpy"`` (the default Python error model puts
-a zero-divisor branch before every division, which alone stopped the backward loop vectorising).
+What makes the compositing loops fast (checked in numba's asm output and timed on a 2-core AVX2 AMD EPYC):
+each (tile, Gaussian) pair visits only the 8-pixel row chunks of its alpha ≥ threshold ellipse's bounding box;
+the lane loop has a fixed trip count of 8, reads nothing but one flat per-pixel state array (indexed with
+unsigned integers, so numba emits no negative-index wraparound), uses a range-reduced polynomial exp in the
+data dtype (nothing in a float32 lane loop may promote to float64: numba turns float32 ∘ int into float64,
+which halves the vector width), selects instead of branches, stores unconditionally (a select between a new
+and the just-loaded value becomes a masked store, slow on AMD), keeps gradient sums in per-lane accumulators
+(one horizontal reduction per pair, not per window), and the kernels use ``error_model="numpy"`` (the default
+Python error model puts a zero-divisor branch before every division, which alone stopped the backward loop
+vectorising).
 """
 from __future__ import annotations
 
@@ -33,7 +37,8 @@ FM = {"nsz", "arcp", "contract", "afn", "reassoc"}
 
 # indices into the constants array `cst`
 C_HALF, C_EPS2D, C_NEAR, C_THREE, C_RCLAMP, C_ONE, C_TWO, C_AMAX, C_TSTOP, C_THR, C_ZERO, C_TILE, \
-    C_TILEM1, C_MARGIN_REL, C_MARGIN_ABS, C_EXPMIN, C_LOG2E, C_LN2, C_E3, C_E4, C_E5, C_E6, C_E7, C_E8, C_LN2LO = range(25)
+    C_TILEM1, C_MARGIN_REL, C_MARGIN_ABS, C_EXPMIN, C_LOG2E, C_LN2, C_E3, C_E4, C_E5, C_E6, C_E7, C_E8, \
+    C_LN2LO = range(25)
 N_CONST = 25
 
 

@@ -119,6 +119,9 @@ class RasterizeFast(torch.autograd.Function):
         LAST_BUFFER_BYTES["forward"] = sum(a.nbytes for a in (
             p2d, rect, visible, ext, tile_offsets, tile_gids, g_offsets, g_pairs, color, depth, alpha, T, nc))
         LAST_BUFFER_BYTES["backward"] = 0
+        # saved so that autograd's version check catches an in-place change of the tensors the numpy
+        # views below share memory with, before the backward would use stale data
+        ctx.save_for_backward(means, quats, scales, w2c)
         ctx.np_state = (m, q, s, w, o, c, bg, cam, cst, p2d, ext, visible, tile_offsets, tile_gids,
                         g_offsets, g_pairs, coords, T, nc, width, height, tdt)
         vis_t = torch.from_numpy(visible)
@@ -131,6 +134,7 @@ class RasterizeFast(torch.autograd.Function):
         t0 = time.perf_counter() if prof is not None else 0.0
         (m, q, s, w, o, c, bg, cam, cst, p2d, ext, visible, tile_offsets, tile_gids, g_offsets, g_pairs,
          coords, T, nc, width, height, tdt) = ctx.np_state
+        ctx.saved_tensors                          # the version check (raises if modified in place)
         dt = p2d.dtype
         n = m.shape[0]
         full = any(ctx.needs_input_grad[:5])
