@@ -68,13 +68,13 @@ def scene_info(scene) -> SceneInfo:
 
 
 def warm_up_kernels(cfg: DictConfig) -> None:
-    """Compile (or load from numba's cache) the fast rasterizer outside the timed loop: FPS excludes JIT."""
+    """Compile (or load from numba's cache) the fast rasterizer outside the timed loop: FPS excludes JIT.
+    Every kernel signature of the run's dtype (forward, mapping and tracking backward) is covered."""
     if choice_str(cfg.engine.rasterizer) != "fast" or choice_str(cfg.engine.device) != "cpu":
         return
     from rawslam_exp.engine.render import fast
 
-    if hasattr(fast, "warm_up"):
-        fast.warm_up()
+    fast.warm_up(dtypes=(choice_str(cfg.engine.dtype),))
 
 
 def run_frames(cfg: DictConfig, scene, backbone, *, progress: bool = True, label: str = "") -> str | None:
