@@ -33,11 +33,8 @@ def _warm_numba() -> str:
     """The engine's own warm-up (compile or load the numba kernels once, before the jobs start)."""
     from rawslam_exp.engine.render import fast
 
-    warm_up = getattr(fast, "warm_up", None)
-    if not callable(warm_up):
-        return "rawslam_exp.engine.render.fast has no warm_up(): nothing to warm"
     start = time.perf_counter()
-    warm_up()
+    fast.warm_up()
     return f"numba kernels warmed in {time.perf_counter() - start:.1f} s"
 
 
