@@ -133,7 +133,8 @@ def test_the_fault_sweep_lists_its_crashed_seeds_and_writes_its_table(fault_swee
     assert "2 seed(s) crashed" in out and "injected fault" in out and "killed by signal 9" in out
     import pandas as pd
 
-    table = next((fault_sweep["tmp"] / "multirun").glob("*/sweep.csv"))  # every job agreed on the sweep id
+    # the first launch's table (the resumed launch wrote its own, later folder); every job agreed on the sweep id
+    table = sorted((fault_sweep["tmp"] / "multirun").glob("*/sweep.csv"))[0]
     rows = pd.read_csv(table)
     assert len(rows) == len(CASES) - 1  # one row per job; server_down's seed was not logged during the sweep
     assert "case" in rows.columns and int(rows["n_failed"].sum()) == 3  # exception, kill, nan_map
