@@ -22,7 +22,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Callable, Iterable
 
 import numpy as np
@@ -36,6 +36,7 @@ from rawslam_exp.engine.gaussians import GaussianMap, MapLearningRates
 from rawslam_exp.engine.render import RenderOutput, rasterize
 from rawslam_exp.hdr.bitdepth import alpha_threshold_for_bits, mask_thresholds
 from rawslam_exp.hdr.color import make_color_param
+from rawslam_exp.hdr.fused import PhotometricTarget, photometric_target
 from rawslam_exp.hdr.loss import PhotometricConfig, mapping_photometric_loss, rgb_boundary_mask, tracking_pixel_weights
 
 
@@ -81,6 +82,14 @@ class View:
     depth: torch.Tensor
     rgb_mask: torch.Tensor  # MonoGS rgb_boundary mask, (1, H, W) bool
     visibility: torch.Tensor | None = None  # (N,) bool: Gaussians seen from this keyframe
+    # GT-side halves of the photometric terms against this frame, built once (``hdr.fused.photometric_target``)
+    targets: dict[str, PhotometricTarget] = field(default_factory=dict, repr=False)
+
+    def target(self, key: str, build: Callable[[], PhotometricTarget]) -> PhotometricTarget:
+        """The cached target ``key`` (tracking, mapping, …: each with its own masks), built on first use."""
+        if key not in self.targets:
+            self.targets[key] = build()
+        return self.targets[key]
 
     def tau(self) -> torch.Tensor:
         return torch.cat([self.trans, self.rot])
@@ -313,7 +322,8 @@ class GaussianBackboneBase(Backbone):
             gmap, view = pairs[int(self.rng.integers(len(pairs)))]
             opt = optimizers.setdefault(id(gmap), self._refinement_optimizer(gmap))
             out = self._render(gmap, view.w2c.detach())
-            loss, _ = mapping_photometric_loss(out.color, view.image, cfg=pcfg, a=0.0, b=0.0)
+            target = view.target("refine", lambda: photometric_target(view.image, pcfg))  # noqa: B023
+            loss, _ = mapping_photometric_loss(out.color, view.image, cfg=pcfg, a=0.0, b=0.0, target=target)
             if not torch.isfinite(loss):
                 self.early_stop = f"non-finite loss in colour refinement iteration {it}"
                 return it

@@ -54,6 +54,7 @@ from rawslam_exp.data.frame import Frame
 from rawslam_exp.engine.camera import c2w_to_w2c, w2c_to_c2w
 from rawslam_exp.engine.gaussians import GaussianMap
 from rawslam_exp.engine.render import RenderOutput
+from rawslam_exp.hdr.fused import photometric_target
 from rawslam_exp.hdr.loss import mapping_loss, masked_mean, scharr_gradient_magnitude, tracking_photometric_loss
 
 
@@ -146,8 +147,10 @@ class GaussianSLAMBackbone(GaussianBackboneBase):
         weight = out.alpha.reshape(1, self.H, self.W) ** float(tr.alpha_power)
         valid = (view.depth > 0)[None]
         base_mask, w = base
+        target = view.target("track", lambda: photometric_target(view.image, self.pcfg, mask=base_mask & valid,
+                                                                 weight=w, ssim_mask=valid))
         photo, stats = tracking_photometric_loss(out.color, view.image, cfg=self.pcfg, a=view.a, b=view.b,
-                                                 opacity=weight, valid=valid, pixel_weights=(base_mask & valid, w))
+                                                 opacity=weight, target=target)
         l_depth = weighted_depth_l1(out.depth, view.depth, valid, weight, self.pcfg.normalize)
         loss = float(tr.alpha) * photo + (1.0 - float(tr.alpha)) * l_depth
         stats["l_depth"] = float(l_depth.detach())
@@ -237,8 +240,10 @@ class GaussianSLAMBackbone(GaussianBackboneBase):
         for it in range(iters):
             v = views[int(self.rng.choice(len(views), p=p))]
             out = self._render(gmap, v.w2c.detach())
+            target = v.target("map", lambda: photometric_target(  # noqa: B023
+                v.image, self.pcfg, mask=(v.depth > 0)[None], ssim_mask=(v.depth > 0)[None]))
             loss, _ = mapping_loss(out.color, out.depth, v.image, v.depth, cfg=self.pcfg, a=v.a.detach(),
-                                   b=v.b.detach(), valid=(v.depth > 0)[None], isotropy=gmap.isotropy_loss())
+                                   b=v.b.detach(), isotropy=gmap.isotropy_loss(), target=target)
             if not torch.isfinite(loss):
                 raise BackboneStopped(f"non-finite mapping loss at frame {view.index}")
             opt.zero_grad(set_to_none=True)

@@ -33,6 +33,7 @@ from rawslam_exp.config import choice_str
 from rawslam_exp.data.frame import Frame
 from rawslam_exp.engine.camera import c2w_to_w2c, w2c_to_c2w
 from rawslam_exp.engine.gaussians import GaussianMap
+from rawslam_exp.hdr.fused import photometric_target
 from rawslam_exp.hdr.loss import mapping_loss, tracking_loss, tracking_pixel_weights
 
 
@@ -121,8 +122,10 @@ class MonoGSBackbone(GaussianBackboneBase):
             w2c = view.posed_w2c() if view.index in pose_views else view.w2c
             out = self._render(self.map, w2c, acts)
             a, b = (0.0, 0.0) if initial else (view.a, view.b)  # MonoGS skips the affine in the initial map
+            target = view.target("map", lambda: photometric_target(  # noqa: B023
+                view.image, self.pcfg, mask=view.rgb_mask, ssim_mask=view.rgb_mask))
             loss, stats = mapping_loss(out.color, out.depth, view.image, view.depth, cfg=self.pcfg, a=a, b=b,
-                                       valid=view.rgb_mask)
+                                       target=target)
             total = total + loss
             view.visibility = out.visible.detach().clone()
         total = total + self.pcfg.isotropy_weight * self.map.isotropy_loss()
@@ -243,14 +246,15 @@ class MonoGSBackbone(GaussianBackboneBase):
                                 {"params": [view.trans], "lr": float(tr.lr_trans)},
                                 {"params": [view.a], "lr": float(tr.lr_exposure)},
                                 {"params": [view.b], "lr": float(tr.lr_exposure)}])
-        weights = tracking_pixel_weights(view.image, self.pcfg)
+        mask, weight = tracking_pixel_weights(view.image, self.pcfg)
+        target = view.target("track", lambda: photometric_target(view.image, self.pcfg, mask=mask, weight=weight))
         with torch.no_grad():
             acts = {k: v.detach() for k, v in self.map.activated().items()}
         stats, out, iters = {}, None, 0
         for iters in range(1, self._iters(tr.iters) + 1):
             out = self._render(self.map, view.posed_w2c(), acts)
             loss, stats = tracking_loss(out.color, out.depth, view.image, view.depth, cfg=self.pcfg, a=view.a,
-                                        b=view.b, opacity=out.alpha, pixel_weights=weights)
+                                        b=view.b, opacity=out.alpha, target=target)
             if not torch.isfinite(loss):
                 raise BackboneStopped(f"non-finite tracking loss at frame {view.index}")
             opt.zero_grad(set_to_none=True)

@@ -45,6 +45,7 @@ from rawslam_exp.data.frame import Frame
 from rawslam_exp.engine.camera import c2w_to_w2c, w2c_to_c2w
 from rawslam_exp.engine.gaussians import GaussianMap, backproject_pixels
 from rawslam_exp.engine.render import RenderOutput
+from rawslam_exp.hdr.fused import photometric_target
 from rawslam_exp.hdr.loss import depth_l1, mapping_loss, tracking_photometric_loss
 
 
@@ -105,8 +106,10 @@ class SplaTAMBackbone(GaussianBackboneBase):
         sil = out.alpha.detach().reshape(1, self.H, self.W) > float(tr.sil_thres)
         mask = sil & (view.depth > 0)[None]
         base_mask, w = base
+        target = view.target("track", lambda: photometric_target(view.image, self.pcfg))  # masks: per iteration
         photo, stats = tracking_photometric_loss(out.color, view.image, cfg=self.pcfg, a=view.a, b=view.b,
-                                                 opacity=None, valid=mask, pixel_weights=(base_mask & mask, w))
+                                                 opacity=None, valid=mask, pixel_weights=(base_mask & mask, w),
+                                                 target=target)
         l_depth = depth_l1(out.depth, view.depth, mask[0], self.pcfg.normalize)
         loss = float(tr.alpha) * photo + (1.0 - float(tr.alpha)) * l_depth
         stats["l_depth"] = float(l_depth.detach())
@@ -179,8 +182,9 @@ class SplaTAMBackbone(GaussianBackboneBase):
                 self._prune(opt)
             v = views[int(self.rng.integers(len(views)))]
             out = self._render(self.map, v.w2c.detach())
+            target = v.target("map", lambda: photometric_target(v.image, self.pcfg))  # noqa: B023
             loss, stats = mapping_loss(out.color, out.depth, v.image, v.depth, cfg=self.pcfg, a=v.a.detach(),
-                                       b=v.b.detach())
+                                       b=v.b.detach(), target=target)
             if not torch.isfinite(loss):
                 raise BackboneStopped(f"non-finite mapping loss at frame {view.index}")
             opt.zero_grad(set_to_none=True)

@@ -33,7 +33,7 @@ them for the linear stream (``rawslam_exp.hdr.bitdepth``).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import kornia
 import torch
@@ -41,6 +41,9 @@ import torch.nn.functional as nn_f
 from torch import Tensor
 
 from .tonemap import exposure_affine, reinhard, tonemap_for_ssim
+
+if TYPE_CHECKING:  # the fused path imports this module; only its type is needed here
+    from .fused import PhotometricTarget
 
 # --------------------------------------------------------------------------------------------------------
 # helpers
@@ -143,6 +146,9 @@ def reinhard_l1_loss(render: Tensor, gt: Tensor, valid: Tensor | None = None, *,
 
 #: ``loss=<name>`` → the per-pixel photometric loss the tracking and mapping objectives call.
 PHOTOMETRIC_LOSSES: dict[str, Callable[..., Tensor]] = {"l1": l1_loss, "reinhard": reinhard_l1_loss}
+
+#: ``loss=<name>`` → the transform T that loss applies to both images (the fused path, ``hdr.fused``, uses it).
+PHOTOMETRIC_TRANSFORMS: dict[str, Callable[[Tensor], Tensor]] = {"l1": _identity, "reinhard": reinhard}
 
 
 # --------------------------------------------------------------------------------------------------------
@@ -372,6 +378,15 @@ def tracking_pixel_weights(gt: Tensor, cfg: PhotometricConfig, valid: Tensor | N
     return mask, w
 
 
+def pixel_weight_stats(mask: Tensor, weight: Tensor | None) -> tuple[float, float]:
+    """The tracking stats of a mask and weight: ``masked_fraction`` (kept pixels / all pixels) and
+    ``mean_weight`` (mean w over the kept pixels; 1 when w is None)."""
+    with torch.no_grad():
+        n_kept = mask.sum()
+        mean_w = (weight * mask).sum() / n_kept.clamp_min(1) if weight is not None else torch.ones(())
+        return float(n_kept) / float(mask[..., 0:1, :, :].numel()), float(mean_w)
+
+
 def _with_ssim(l_photo: Tensor, x: Tensor, gt: Tensor, cfg: PhotometricConfig, valid) -> tuple[Tensor, Tensor | None]:
     """:func:`ssim_combination` with the SSIM term on; plain L_photo with it off (no (1 − λ) factor,
     so ``ssim_term=false`` is exactly MonoGS's colour term — DESIGN.md weights the photometric part by
@@ -392,6 +407,7 @@ def tracking_photometric_loss(
     opacity: Tensor | None = None,
     valid: Tensor | None = None,
     pixel_weights: tuple[Tensor, Tensor | None] | None = None,
+    target: PhotometricTarget | None = None,
 ) -> tuple[Tensor, dict]:
     """Paper eq. (totalloss): ``L_T^pho = λ·L_SSIM + (1 − λ)·Σ_p w(p)·L_1-Reinhard(p)``.
 
@@ -406,39 +422,57 @@ def tracking_photometric_loss(
     Returns ``(loss, stats)``, stats = ``masked_fraction`` (kept pixels / all pixels), ``mean_weight``
     (mean w over kept pixels; 1 for ``weighting=none``), ``l_photo`` and ``l_ssim`` (½(1 − SSIM), NaN-free,
     None when the SSIM term is off), as floats.
+
+    ``target`` (:func:`rawslam_exp.hdr.fused.photometric_target` of ``gt``, built once per frame with that
+    frame's mask, weight and SSIM mask): the same term through the fused path (the GT half cached, one autograd
+    node, equal to this function's to float rounding — ``tests/test_fused_loss.py``); ``pixel_weights`` and
+    ``valid``, when given, replace the target's mask and weight, and its SSIM mask.
     """
     x = exposure_corrected_render(render, a, b, cfg.clamp_render)
-    mask, w = pixel_weights if pixel_weights is not None else tracking_pixel_weights(gt, cfg, valid)
-    l_photo = PHOTOMETRIC_LOSSES[cfg.loss](x, gt, mask, opacity=opacity, weight=w, normalize=cfg.normalize)
-    loss, l_ssim = _with_ssim(l_photo, x, gt, cfg, valid)
-    with torch.no_grad():
-        n_kept = mask.sum()
-        mean_w = (w * mask).sum() / n_kept.clamp_min(1) if w is not None else torch.ones(())
-        stats = {
-            "masked_fraction": float(n_kept) / float(mask[..., 0:1, :, :].numel()),
-            "mean_weight": float(mean_w),
-            "l_photo": float(l_photo),
-            "l_ssim": None if l_ssim is None else float(l_ssim),
-        }
+    if target is not None:
+        loss, l_photo, l_ssim = target.photometric(x, opacity=opacity, pixel_weights=pixel_weights, ssim_mask=valid)
+        if pixel_weights is None:
+            frac, mean_w = target.masked_fraction, target.mean_weight
+        else:
+            frac, mean_w = pixel_weight_stats(*pixel_weights)
+    else:
+        mask, w = pixel_weights if pixel_weights is not None else tracking_pixel_weights(gt, cfg, valid)
+        l_photo = PHOTOMETRIC_LOSSES[cfg.loss](x, gt, mask, opacity=opacity, weight=w, normalize=cfg.normalize)
+        loss, l_ssim = _with_ssim(l_photo, x, gt, cfg, valid)
+        frac, mean_w = pixel_weight_stats(mask, w)
+    stats = {"masked_fraction": frac, "mean_weight": mean_w, "l_photo": float(l_photo.detach()),
+             "l_ssim": None if l_ssim is None else float(l_ssim.detach())}
     return loss, stats
 
 
 def mapping_photometric_loss(
-    render: Tensor, gt: Tensor, *, cfg: PhotometricConfig, a, b, valid: Tensor | None = None
+    render: Tensor, gt: Tensor, *, cfg: PhotometricConfig, a, b, valid: Tensor | None = None,
+    target: PhotometricTarget | None = None,
 ) -> tuple[Tensor, dict]:
     """Paper eq. (mapping_loss): ``L_M^pho = λ·L_SSIM + (1 − λ)·L_1-Reinhard`` — no weighting, no opacity,
     no mask beyond ``valid`` (MonoGS's mapping also masks by the RGB boundary mask: pass
     ``valid=rgb_boundary_mask(gt)`` to reproduce it). Same order as tracking; exposure a, b as the
     keyframe's (MonoGS skips the affine in its initial map optimisation: pass a = b = 0).
+
+    ``target``: the fused path (as :func:`tracking_photometric_loss`), built with ``mask = ssim_mask = valid``
+    and no weight; ``valid`` is then the target's and must not be passed again.
     """
     x = exposure_corrected_render(render, a, b, cfg.clamp_render)
-    v = _as_mask(valid, x)
-    l_photo = PHOTOMETRIC_LOSSES[cfg.loss](x, gt, v, normalize=cfg.normalize)
-    loss, l_ssim = _with_ssim(l_photo, x, gt, cfg, valid)
-    with torch.no_grad():
-        frac = 1.0 if v is None else float(v.sum()) / float(v[..., 0:1, :, :].numel())
-        stats = {"masked_fraction": frac, "mean_weight": 1.0, "l_photo": float(l_photo),
-                 "l_ssim": None if l_ssim is None else float(l_ssim)}
+    if target is not None:
+        if valid is not None:
+            raise ValueError("mapping_photometric_loss: with a target, valid is the target's mask (pass one, not both)")
+        if target.weight is not None:
+            raise ValueError("mapping_photometric_loss: the mapping term has no pixel weight; the target has one")
+        loss, l_photo, l_ssim = target.photometric(x)
+        frac = target.masked_fraction
+    else:
+        v = _as_mask(valid, x)
+        l_photo = PHOTOMETRIC_LOSSES[cfg.loss](x, gt, v, normalize=cfg.normalize)
+        loss, l_ssim = _with_ssim(l_photo, x, gt, cfg, valid)
+        with torch.no_grad():
+            frac = 1.0 if v is None else float(v.sum()) / float(v[..., 0:1, :, :].numel())
+    stats = {"masked_fraction": frac, "mean_weight": 1.0, "l_photo": float(l_photo.detach()),
+             "l_ssim": None if l_ssim is None else float(l_ssim.detach())}
     return loss, stats
 
 
@@ -468,6 +502,7 @@ def tracking_loss(
     opacity: Tensor,
     valid: Tensor | None = None,
     pixel_weights: tuple[Tensor, Tensor | None] | None = None,
+    target: PhotometricTarget | None = None,
 ) -> tuple[Tensor, dict]:
     """MonoGS ``get_loss_tracking_rgbd``: ``alpha·L_T^pho + (1 − alpha)·L1_depth``, alpha = 0.9.
 
@@ -475,7 +510,7 @@ def tracking_loss(
     ``opacity_mask``). Stats add ``l_depth`` and ``loss``.
     """
     photo, stats = tracking_photometric_loss(render, gt, cfg=cfg, a=a, b=b, opacity=opacity, valid=valid,
-                                             pixel_weights=pixel_weights)
+                                             pixel_weights=pixel_weights, target=target)
     op_mask = opacity.detach().reshape(gt_depth.shape) > cfg.depth_opacity_threshold
     l_depth = depth_l1(render_depth, gt_depth, op_mask, cfg.normalize)
     loss = cfg.tracking_alpha * photo + (1.0 - cfg.tracking_alpha) * l_depth
@@ -495,6 +530,7 @@ def mapping_loss(
     b,
     valid: Tensor | None = None,
     isotropy: Tensor | None = None,
+    target: PhotometricTarget | None = None,
 ) -> tuple[Tensor, dict]:
     """MonoGS ``get_loss_mapping_rgbd``: ``alpha·L_M^pho + (1 − alpha)·L1_depth`` (alpha = 0.9), plus
     ``isotropy_weight · isotropy`` (10 × ``GaussianMap.isotropy_loss()``) when ``isotropy`` is given.
@@ -502,7 +538,7 @@ def mapping_loss(
     MonoGS sums the per-view mapping losses of an iteration and adds the isotropy term once: pass
     ``isotropy`` for one view only, or add ``cfg.isotropy_weight * map.isotropy_loss()`` yourself.
     """
-    photo, stats = mapping_photometric_loss(render, gt, cfg=cfg, a=a, b=b, valid=valid)
+    photo, stats = mapping_photometric_loss(render, gt, cfg=cfg, a=a, b=b, valid=valid, target=target)
     l_depth = depth_l1(render_depth, gt_depth, normalize=cfg.normalize)
     loss = cfg.mapping_alpha * photo + (1.0 - cfg.mapping_alpha) * l_depth
     if isotropy is not None:

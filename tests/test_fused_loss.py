@@ -1,0 +1,174 @@
+"""The fused photometric path (``rawslam_exp.hdr.fused``: GT half cached in a PhotometricTarget, one autograd node
+with a hand-written backward) against the readable functions of ``rawslam_exp.hdr.loss``, which stay the
+definitions: loss values, stats and gradients (render, opacity, exposure a and b) in float64, to 1e-10 relative.
+"""
+from __future__ import annotations
+
+import itertools
+
+import pytest
+import torch
+
+from rawslam_exp.hdr.fused import _GaussianWindow, photometric_target
+from rawslam_exp.hdr.loss import (PhotometricConfig, mapping_loss, mapping_photometric_loss, rgb_boundary_mask,
+                                  ssim_map, tracking_loss, tracking_photometric_loss, tracking_pixel_weights)
+from rawslam_exp.hdr.tonemap import tonemap_for_ssim
+
+H, W = 18, 23
+RTOL = 1e-10
+CASES = list(itertools.product(["reinhard", "l1"], [8, 16], [True, False], ["all_pixels", "kept_pixels"],
+                               [False, True]))
+
+
+def _scene(seed: int, dtype=torch.float64):
+    g = torch.Generator().manual_seed(seed)
+    gt = torch.rand(3, H, W, generator=g, dtype=dtype) * 1.1
+    gt[:, :4, :5] = 0.002  # a dark corner: the boundary mask and the edge mask drop pixels
+    render = gt + 0.15 * torch.randn(3, H, W, generator=g, dtype=dtype)
+    render[0, 5, 5] = gt[0, 5, 5]  # a zero residual (|·|'s subgradient)
+    render[1, 6, 6] = 1.3  # above 1: the clamp and the SSIM tonemap cut it
+    render[2, 7, 7] = -0.05  # below 0
+    opacity = torch.rand(1, H, W, generator=g, dtype=dtype)
+    valid = torch.rand(1, H, W, generator=g) > 0.25
+    depth_gt = torch.rand(H, W, generator=g, dtype=dtype) + 0.5
+    depth_gt[0, :3] = 0.0
+    depth = depth_gt[None] + 0.1 * torch.randn(1, H, W, generator=g, dtype=dtype)
+    return gt, render, opacity, valid, depth_gt, depth
+
+
+def _grads(fn, render, opacity, depth):
+    """fn(render, opacity, depth, a, b) → (loss, stats); returns (loss, stats, grads of all five inputs)."""
+    leaves = [render.clone().requires_grad_(), opacity.clone().requires_grad_(), depth.clone().requires_grad_(),
+              torch.tensor([0.12], dtype=render.dtype, requires_grad=True),
+              torch.tensor([0.03], dtype=render.dtype, requires_grad=True)]
+    loss, stats = fn(*leaves)
+    loss.backward()
+    return loss.detach(), stats, [torch.zeros_like(x) if x.grad is None else x.grad for x in leaves]
+
+
+def _assert_same(readable, fused):
+    (l0, s0, g0), (l1, s1, g1) = readable, fused
+    assert torch.allclose(l1, l0, rtol=RTOL, atol=0), (float(l0), float(l1))
+    assert s0.keys() == s1.keys()
+    for k in s0:
+        if s0[k] is None:
+            assert s1[k] is None, k
+        else:
+            assert s1[k] == pytest.approx(s0[k], rel=RTOL, abs=1e-15), k
+    for name, a, b in zip(("render", "opacity", "depth", "a", "b"), g0, g1):
+        scale = float(a.abs().max()) or 1.0
+        assert float((a - b).abs().max()) <= RTOL * scale, name
+    assert any(float(g.abs().max()) > 0 for g in g0[:1])  # the render gradient is not trivially zero
+
+
+@pytest.mark.parametrize("loss,bits,ssim,normalize,clamp", CASES)
+@pytest.mark.parametrize("weighting", ["scharr", "none"])
+def test_tracking_loss_matches_readable(loss, bits, ssim, normalize, clamp, weighting):
+    cfg = PhotometricConfig(loss=loss, bitdepth=bits, ssim_term=ssim, normalize=normalize, clamp_render=clamp,
+                            weighting=weighting)
+    gt, render, opacity, valid, depth_gt, depth = _scene(hash((loss, bits, ssim, normalize, clamp)) % 1000)
+    mask, w = tracking_pixel_weights(gt, cfg, valid)
+    target = photometric_target(gt, cfg, mask=mask, weight=w, ssim_mask=valid)
+
+    def readable(r, o, d, a, b):
+        return tracking_loss(r, d, gt, depth_gt, cfg=cfg, a=a, b=b, opacity=o, valid=valid, pixel_weights=(mask, w))
+
+    def fused(r, o, d, a, b):
+        return tracking_loss(r, d, gt, depth_gt, cfg=cfg, a=a, b=b, opacity=o, target=target)
+
+    _assert_same(_grads(readable, render, opacity, depth), _grads(fused, render, opacity, depth))
+
+
+@pytest.mark.parametrize("loss,bits,ssim,normalize,clamp", CASES)
+def test_per_iteration_masks_replace_the_targets(loss, bits, ssim, normalize, clamp):
+    """SplaTAM-style: a GT-only target, the mask / weight / SSIM mask given per call; no opacity factor."""
+    cfg = PhotometricConfig(loss=loss, bitdepth=bits, ssim_term=ssim, normalize=normalize, clamp_render=clamp)
+    gt, render, opacity, valid, _, _ = _scene(7)
+    base_mask, w = tracking_pixel_weights(gt, cfg)
+    target = photometric_target(gt, cfg)
+
+    def run(use_target):
+        def fn(r, o, d, a, b):
+            sil = o.detach() > 0.3  # a mask that depends on the render, as SplaTAM's silhouette
+            m = sil & valid
+            return tracking_photometric_loss(r, gt, cfg=cfg, a=a, b=b, valid=m, pixel_weights=(base_mask & m, w),
+                                             target=target if use_target else None)
+        return _grads(fn, render, opacity, opacity)
+
+    _assert_same(run(False), run(True))
+
+
+@pytest.mark.parametrize("loss,bits,ssim,normalize,clamp", CASES)
+@pytest.mark.parametrize("masked", [True, False])
+def test_mapping_loss_matches_readable(loss, bits, ssim, normalize, clamp, masked):
+    cfg = PhotometricConfig(loss=loss, bitdepth=bits, ssim_term=ssim, normalize=normalize, clamp_render=clamp)
+    gt, render, opacity, _, depth_gt, depth = _scene(11)
+    valid = rgb_boundary_mask(gt, 0.05) if masked else None
+    target = photometric_target(gt, cfg, mask=valid, ssim_mask=valid)
+
+    def readable(r, o, d, a, b):
+        return mapping_loss(r, d, gt, depth_gt, cfg=cfg, a=a, b=b, valid=valid)
+
+    def fused(r, o, d, a, b):
+        return mapping_loss(r, d, gt, depth_gt, cfg=cfg, a=a, b=b, target=target)
+
+    _assert_same(_grads(readable, render, opacity, depth), _grads(fused, render, opacity, depth))
+
+
+def test_opacity_as_plain_image_and_float_exposure():
+    """(H, W) opacity (the readable functions accept it) and a = b = 0.0 as floats (MonoGS's initial map)."""
+    cfg = PhotometricConfig()
+    gt, render, opacity, valid, _, _ = _scene(3)
+    mask, w = tracking_pixel_weights(gt, cfg, valid)
+    target = photometric_target(gt, cfg, mask=mask, weight=w, ssim_mask=valid)
+    out = []
+    for tgt in (None, target):
+        r, o = render.clone().requires_grad_(), opacity[0].clone().requires_grad_()
+        kw = dict(target=tgt) if tgt is not None else dict(valid=valid, pixel_weights=(mask, w))
+        loss, _ = tracking_photometric_loss(r, gt, cfg=cfg, a=0.0, b=0.0, opacity=o, **kw)
+        loss.backward()
+        out.append((loss.detach(), r.grad, o.grad))
+    for a, b in zip(*out):
+        assert torch.allclose(b, a, rtol=RTOL, atol=1e-18)
+    assert out[1][2].shape == (H, W)
+
+
+def test_target_holds_the_gt_half_of_ssim():
+    cfg = PhotometricConfig(bitdepth=16)
+    gt = _scene(5)[0]
+    t = photometric_target(gt, cfg)
+    ys = tonemap_for_ssim(gt, 16)
+    assert torch.equal(t.ssim_gt, ys)
+    smap = ssim_map(ys[None], ys[None])  # SSIM of an image with itself is 1 wherever the window sees variance
+    assert float(smap.min()) > 0.99
+    assert t.sigma_y2.shape == (1, 3, H, W) and float(t.sigma_y2.min()) > -1e-12
+    assert photometric_target(gt, PhotometricConfig(ssim_term=False)).ssim_gt is None
+
+
+@pytest.mark.parametrize("shape", [(18, 23), (12, 40)])
+def test_window_adjoint_is_the_transpose(shape):
+    """<A x, g> = <x, Aᵀ g> for the SSIM window (reflect border included)."""
+    g = torch.Generator().manual_seed(0)
+    x = torch.rand(1, 4, *shape, generator=g, dtype=torch.float64)
+    y = torch.rand(1, 4, *shape, generator=g, dtype=torch.float64)
+    win = _GaussianWindow(x)
+    lhs = float((win(x) * y).sum())
+    rhs = float((x * win.adjoint(y)).sum())
+    assert rhs == pytest.approx(lhs, rel=1e-12)
+
+
+def test_mapping_target_and_valid_together_is_an_error():
+    cfg = PhotometricConfig()
+    gt, render, _, valid, _, _ = _scene(1)
+    with pytest.raises(ValueError, match="valid"):
+        mapping_photometric_loss(render, gt, cfg=cfg, a=0.0, b=0.0, valid=valid, target=photometric_target(gt, cfg))
+
+
+def test_bad_shapes_name_the_problem():
+    cfg = PhotometricConfig()
+    gt = _scene(1)[0]
+    with pytest.raises(ValueError, match=r"\(3, H, W\)"):
+        photometric_target(gt[None], cfg)
+    target = photometric_target(gt, cfg)
+    with pytest.raises(ValueError, match="render shape"):
+        mapping_photometric_loss(gt[:, :-1], gt, cfg=cfg, a=0.0, b=0.0, target=target)
