@@ -74,3 +74,18 @@ def test_c2w_w2c_roundtrip():
 def test_se3_exp_rejects_wrong_shape():
     with pytest.raises(ValueError, match="shape"):
         se3_exp(torch.zeros(7))
+
+
+@pytest.mark.parametrize("scale", [0.0, 1e-5, 0.03, 0.3, 2.0])  # both sides of the Taylor switch
+def test_analytic_se3_exp_matches_the_readable_value_and_jacobian(scale):
+    from rawslam_exp.engine.camera import se3_exp_analytic
+
+    g = torch.Generator().manual_seed(int(scale * 1000))
+    for _ in range(3):
+        tau = torch.randn(6, generator=g, dtype=torch.float64) * scale
+        torch.testing.assert_close(se3_exp_analytic(tau), se3_exp(tau), rtol=1e-12, atol=1e-14)
+        ja = torch.autograd.functional.jacobian(se3_exp, tau)
+        jb = torch.autograd.functional.jacobian(se3_exp_analytic, tau)
+        torch.testing.assert_close(jb, ja, rtol=1e-10, atol=1e-13)
+    assert torch.autograd.gradcheck(se3_exp_analytic, (torch.full((6,), 0.2, dtype=torch.float64, requires_grad=True),))
+    assert se3_exp_analytic(torch.zeros(6, dtype=torch.float32)).dtype == torch.float32

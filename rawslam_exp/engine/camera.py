@@ -5,9 +5,12 @@ Convention (MonoGS): a pose increment ``tau = (rho, phi)`` (translation part fir
 """
 from __future__ import annotations
 
+import math
+
+import numpy as np
 import torch
 
-__all__ = ["skew", "so3_exp", "se3_exp", "apply_pose_delta", "c2w_to_w2c", "w2c_to_c2w"]
+__all__ = ["skew", "so3_exp", "se3_exp", "se3_exp_analytic", "apply_pose_delta", "c2w_to_w2c", "w2c_to_c2w"]
 
 # Below these squared angles the Rodrigues coefficients use their Taylor series (to θ⁶): that avoids 0/0
 # at θ = 0 and the cancellation in 1 − cos θ and θ − sin θ, which in float32 is large for small θ. The
@@ -71,9 +74,77 @@ def se3_exp(tau: torch.Tensor) -> torch.Tensor:
     return torch.cat([top, bottom], dim=0)
 
 
+# so(3) generators: [e_k]x
+_GEN = np.zeros((3, 3, 3))
+_GEN[0, 2, 1], _GEN[0, 1, 2] = 1.0, -1.0
+_GEN[1, 0, 2], _GEN[1, 2, 0] = 1.0, -1.0
+_GEN[2, 1, 0], _GEN[2, 0, 1] = 1.0, -1.0
+
+
+def _coeffs_and_slopes(x: float) -> tuple[float, float, float, float, float, float]:
+    """:func:`_rodrigues_coeffs` A, B, C at θ² = x (float64, the same Taylor switch) and their x-derivatives."""
+    if x < _SMALL_THETA2[torch.float64]:
+        a = 1 - x / 6 * (1 - x / 20 * (1 - x / 42))
+        b = 0.5 * (1 - x / 12 * (1 - x / 30 * (1 - x / 56)))
+        c = (1 - x / 20 * (1 - x / 42 * (1 - x / 72))) / 6
+        da = -1 / 6 + x / 60 - x * x / 1680
+        db = -1 / 24 + x / 360 - x * x / 13440
+        dc = -1 / 120 + x / 2520 - x * x / 120960
+        return a, b, c, da, db, dc
+    t = math.sqrt(x)
+    s, co = math.sin(t), math.cos(t)
+    a, b, c = s / t, (1 - co) / x, (t - s) / (x * t)
+    da = (t * co - s) / (2 * x * t)
+    db = (t * s - 2 * (1 - co)) / (2 * x * x)
+    dc = ((1 - co) * t - 3 * (t - s)) / (2 * x * x * t)
+    return a, b, c, da, db, dc
+
+
+class _SE3ExpAnalytic(torch.autograd.Function):
+    """:func:`se3_exp` with its 4×4×6 Jacobian written out (float64 NumPy on six numbers): the autograd graph of
+    the Rodrigues formula is ~300 tiny torch ops per pose per iteration, more than 1 ms on a CPU."""
+
+    @staticmethod
+    def forward(ctx, tau: torch.Tensor) -> torch.Tensor:
+        v = tau.detach().to("cpu", torch.float64).numpy()
+        rho, phi = v[:3], v[3:]
+        W = np.einsum("k,kij->ij", phi, _GEN)
+        W2 = W @ W
+        a, b, c, da, db, dc = _coeffs_and_slopes(float(phi @ phi))
+        eye = np.eye(3)
+        R = eye + a * W + b * W2
+        V = eye + b * W + c * W2
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = R, V @ rho
+        J = np.zeros((6, 4, 4))
+        J[:3, :3, 3] = V.T  # ∂t/∂ρ_k = V e_k
+        for k in range(3):
+            E = _GEN[k]
+            dx = 2.0 * phi[k]
+            dW2 = E @ W + W @ E
+            J[3 + k, :3, :3] = da * dx * W + a * E + db * dx * W2 + b * dW2
+            J[3 + k, :3, 3] = (db * dx * W + b * E + dc * dx * W2 + c * dW2) @ rho
+        ctx.jac = J.reshape(6, 16)
+        return torch.from_numpy(T).to(device=tau.device, dtype=tau.dtype)
+
+    @staticmethod
+    def backward(ctx, g: torch.Tensor) -> torch.Tensor:
+        gt = ctx.jac @ g.detach().to("cpu", torch.float64).numpy().reshape(16)
+        return torch.from_numpy(gt).to(device=g.device, dtype=g.dtype)
+
+
+def se3_exp_analytic(tau: torch.Tensor) -> torch.Tensor:
+    """:func:`se3_exp` (same Rodrigues coefficients and Taylor switch, evaluated in float64 and cast back), one
+    autograd node with the analytic Jacobian; equal to :func:`se3_exp` to float rounding (``tests/test_camera.py``)."""
+    if tau.shape != (6,):
+        raise ValueError(f"se3_exp: tau must have shape (6,), got {tuple(tau.shape)}")
+    return _SE3ExpAnalytic.apply(tau)
+
+
 def apply_pose_delta(w2c: torch.Tensor, tau: torch.Tensor) -> torch.Tensor:
-    """MonoGS update: ``se3_exp(tau) @ w2c`` (increment left-multiplied on world-to-camera)."""
-    return se3_exp(tau.to(w2c.dtype)) @ w2c
+    """MonoGS update: ``se3_exp(tau) @ w2c`` (increment left-multiplied on world-to-camera), through
+    :func:`se3_exp_analytic` (the readable :func:`se3_exp` computes the same matrix)."""
+    return se3_exp_analytic(tau.to(w2c.dtype)) @ w2c
 
 
 def c2w_to_w2c(c2w: torch.Tensor) -> torch.Tensor:
