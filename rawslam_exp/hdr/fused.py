@@ -31,6 +31,10 @@ from .tonemap import SSIM_GAMMA, TONEMAP_EPS, tonemap_for_ssim
 
 _C1, _C2 = 0.01 ** 2, 0.03 ** 2  # SSIM constants, as ``loss.ssim_map``
 
+#: How the target's term is differentiated: ``analytic`` (:class:`FusedPhotometric`, one node) or ``autograd``
+#: (:func:`photometric_autograd`, the readable operations on the render's half: the readable gradients' bits).
+BACKWARDS = ("analytic", "autograd")
+
 
 class _GaussianWindow:
     """The SSIM window as ``loss.ssim_map`` applies it (reflect pad, separable 11-tap Gaussian, grouped conv),
@@ -128,6 +132,7 @@ class PhotometricTarget:
     masked_fraction: float
     mean_weight: float
     window: _GaussianWindow
+    backward: str = "autograd"
 
     def photometric(self, x: Tensor, *, opacity: Tensor | None = None,
                     pixel_weights: tuple[Tensor, Tensor | None] | None = None, ssim_mask: Tensor | None = None):
@@ -137,11 +142,14 @@ class PhotometricTarget:
 
 @torch.no_grad()
 def photometric_target(gt: Tensor, cfg: PhotometricConfig, *, mask: Tensor | None = None,
-                       weight: Tensor | None = None, ssim_mask: Tensor | None = None) -> PhotometricTarget:
+                       weight: Tensor | None = None, ssim_mask: Tensor | None = None,
+                       backward: str = "autograd") -> PhotometricTarget:
     """The GT-side half of the photometric term of ``gt`` (3, H, W) under ``cfg``, with the frame's constant
     photometric mask / weight (e.g. ``loss.tracking_pixel_weights``) and SSIM mask (``valid``)."""
     if gt.ndim != 3 or gt.shape[0] != 3:
         raise ValueError(f"photometric_target: expected a (3, H, W) GT image, got shape {tuple(gt.shape)}")
+    if backward not in BACKWARDS:
+        raise ValueError(f"photometric_target: backward must be one of {BACKWARDS}, got {backward!r}")
     gt = gt.detach()
     window = _GaussianWindow(gt)
     ssim_gt = mu_y = mu_y2 = sigma_y2 = None
@@ -155,7 +163,7 @@ def photometric_target(gt: Tensor, cfg: PhotometricConfig, *, mask: Tensor | Non
     return PhotometricTarget(cfg=cfg, gt=gt, t_gt=PHOTOMETRIC_TRANSFORMS[cfg.loss](gt), ssim_gt=ssim_gt, mu_y=mu_y,
                              mu_y2=mu_y2, sigma_y2=sigma_y2, mask=_mask_float(mask, gt), weight=w,
                              ssim_mask=_mask_float(ssim_mask, gt), masked_fraction=frac, mean_weight=mean_w,
-                             window=window)
+                             window=window, backward=backward)
 
 
 class FusedPhotometric(torch.autograd.Function):
@@ -253,6 +261,30 @@ class FusedPhotometric(torch.autograd.Function):
         return gx, grad_o, None, None, None, None
 
 
+def photometric_autograd(x: Tensor, opacity: Tensor | None, target: PhotometricTarget, m: Tensor | None,
+                         w: Tensor | None, ms: Tensor | None) -> tuple[Tensor, Tensor, Tensor]:
+    """:class:`FusedPhotometric`'s outputs with autograd's backward: the readable functions' operations, in their
+    order, on the render's half only (the GT half from ``target``). Its gradients are the readable path's bit
+    for bit (``tests/test_fused_loss.py``), at ~60 autograd nodes an evaluation."""
+    cfg = target.cfg
+    r = torch.abs(PHOTOMETRIC_TRANSFORMS[cfg.loss](x) - target.t_gt)
+    if opacity is not None:
+        r = r * (opacity if opacity.ndim != 2 else opacity[None])
+    if w is not None:
+        r = r * w
+    l_photo = r.mean() if m is None else (r * m).sum() / _divisor(m, x.numel(), cfg.normalize)
+    if not cfg.ssim_term:
+        return l_photo, l_photo.detach(), torch.zeros((), dtype=x.dtype)
+    xs = tonemap_for_ssim(x, cfg.bitdepth)
+    mx, mxx, mxy = target.window(torch.cat([xs, xs * xs, xs * target.ssim_gt], dim=0)[None]).split(3, dim=1)
+    mx2, mxmy = mx * mx, mx * target.mu_y
+    num = (2.0 * mxmy + _C1) * (2.0 * (mxy - mxmy) + _C2)
+    den = (mx2 + target.mu_y2 + _C1) * ((mxx - mx2) + target.sigma_y2 + _C2)
+    smap = torch.clamp((1.0 - num / (den + 1e-12)) / 2.0, 0.0, 1.0)[0]
+    l_ssim = smap.mean() if ms is None else (smap * ms).sum() / _divisor(ms, x.numel(), cfg.normalize)
+    return cfg.lam * l_ssim + (1.0 - cfg.lam) * l_photo, l_photo.detach(), l_ssim.detach()
+
+
 def fused_photometric(x: Tensor, target: PhotometricTarget, *, opacity: Tensor | None = None,
                       pixel_weights: tuple[Tensor, Tensor | None] | None = None,
                       ssim_mask: Tensor | None = None) -> tuple[Tensor, Tensor, Tensor | None]:
@@ -268,5 +300,8 @@ def fused_photometric(x: Tensor, target: PhotometricTarget, *, opacity: Tensor |
         m = _mask_float(pixel_weights[0], x)
         w = None if pixel_weights[1] is None else pixel_weights[1].detach().to(x.dtype).reshape(1, *x.shape[-2:])
     ms = _mask_float(ssim_mask, x) if ssim_mask is not None else target.ssim_mask
-    photo, l_photo, l_ssim = FusedPhotometric.apply(x, opacity, target, m, w, ms)
+    if target.backward == "analytic":
+        photo, l_photo, l_ssim = FusedPhotometric.apply(x, opacity, target, m, w, ms)
+    else:
+        photo, l_photo, l_ssim = photometric_autograd(x, opacity, target, m, w, ms)
     return photo, l_photo, (l_ssim if target.cfg.ssim_term else None)
