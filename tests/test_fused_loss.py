@@ -1,6 +1,8 @@
-"""The fused photometric path (``rawslam_exp.hdr.fused``: GT half cached in a PhotometricTarget, one autograd node
-with a hand-written backward) against the readable functions of ``rawslam_exp.hdr.loss``, which stay the
-definitions: loss values, stats and gradients (render, opacity, exposure a and b) in float64, to 1e-10 relative.
+"""The cached-target photometric path (``rawslam_exp.hdr.fused``: the GT half in a PhotometricTarget; backward by
+autograd on the readable operations, or analytic in one node) against the readable functions of
+``rawslam_exp.hdr.loss``, which stay the definitions: loss values, stats and gradients (render, opacity, exposure
+a and b) in float64 to 1e-10 relative, and, for the default autograd backward, bit for bit in float32 (what keeps
+a run's trajectory unchanged).
 """
 from __future__ import annotations
 
@@ -9,7 +11,7 @@ import itertools
 import pytest
 import torch
 
-from rawslam_exp.hdr.fused import _GaussianWindow, photometric_target
+from rawslam_exp.hdr.fused import BACKWARDS, _GaussianWindow, photometric_target
 from rawslam_exp.hdr.loss import (PhotometricConfig, mapping_loss, mapping_photometric_loss, rgb_boundary_mask,
                                   ssim_map, tracking_loss, tracking_photometric_loss, tracking_pixel_weights)
 from rawslam_exp.hdr.tonemap import tonemap_for_ssim
@@ -61,14 +63,15 @@ def _assert_same(readable, fused):
     assert any(float(g.abs().max()) > 0 for g in g0[:1])  # the render gradient is not trivially zero
 
 
+@pytest.mark.parametrize("backward", BACKWARDS)
 @pytest.mark.parametrize("loss,bits,ssim,normalize,clamp", CASES)
 @pytest.mark.parametrize("weighting", ["scharr", "none"])
-def test_tracking_loss_matches_readable(loss, bits, ssim, normalize, clamp, weighting):
+def test_tracking_loss_matches_readable(loss, bits, ssim, normalize, clamp, weighting, backward):
     cfg = PhotometricConfig(loss=loss, bitdepth=bits, ssim_term=ssim, normalize=normalize, clamp_render=clamp,
                             weighting=weighting)
     gt, render, opacity, valid, depth_gt, depth = _scene(hash((loss, bits, ssim, normalize, clamp)) % 1000)
     mask, w = tracking_pixel_weights(gt, cfg, valid)
-    target = photometric_target(gt, cfg, mask=mask, weight=w, ssim_mask=valid)
+    target = photometric_target(gt, cfg, mask=mask, weight=w, ssim_mask=valid, backward=backward)
 
     def readable(r, o, d, a, b):
         return tracking_loss(r, d, gt, depth_gt, cfg=cfg, a=a, b=b, opacity=o, valid=valid, pixel_weights=(mask, w))
@@ -79,13 +82,14 @@ def test_tracking_loss_matches_readable(loss, bits, ssim, normalize, clamp, weig
     _assert_same(_grads(readable, render, opacity, depth), _grads(fused, render, opacity, depth))
 
 
+@pytest.mark.parametrize("backward", BACKWARDS)
 @pytest.mark.parametrize("loss,bits,ssim,normalize,clamp", CASES)
-def test_per_iteration_masks_replace_the_targets(loss, bits, ssim, normalize, clamp):
+def test_per_iteration_masks_replace_the_targets(loss, bits, ssim, normalize, clamp, backward):
     """SplaTAM-style: a GT-only target, the mask / weight / SSIM mask given per call; no opacity factor."""
     cfg = PhotometricConfig(loss=loss, bitdepth=bits, ssim_term=ssim, normalize=normalize, clamp_render=clamp)
     gt, render, opacity, valid, _, _ = _scene(7)
     base_mask, w = tracking_pixel_weights(gt, cfg)
-    target = photometric_target(gt, cfg)
+    target = photometric_target(gt, cfg, backward=backward)
 
     def run(use_target):
         def fn(r, o, d, a, b):
@@ -98,13 +102,14 @@ def test_per_iteration_masks_replace_the_targets(loss, bits, ssim, normalize, cl
     _assert_same(run(False), run(True))
 
 
+@pytest.mark.parametrize("backward", BACKWARDS)
 @pytest.mark.parametrize("loss,bits,ssim,normalize,clamp", CASES)
 @pytest.mark.parametrize("masked", [True, False])
-def test_mapping_loss_matches_readable(loss, bits, ssim, normalize, clamp, masked):
+def test_mapping_loss_matches_readable(loss, bits, ssim, normalize, clamp, masked, backward):
     cfg = PhotometricConfig(loss=loss, bitdepth=bits, ssim_term=ssim, normalize=normalize, clamp_render=clamp)
     gt, render, opacity, _, depth_gt, depth = _scene(11)
     valid = rgb_boundary_mask(gt, 0.05) if masked else None
-    target = photometric_target(gt, cfg, mask=valid, ssim_mask=valid)
+    target = photometric_target(gt, cfg, mask=valid, ssim_mask=valid, backward=backward)
 
     def readable(r, o, d, a, b):
         return mapping_loss(r, d, gt, depth_gt, cfg=cfg, a=a, b=b, valid=valid)
@@ -115,12 +120,13 @@ def test_mapping_loss_matches_readable(loss, bits, ssim, normalize, clamp, maske
     _assert_same(_grads(readable, render, opacity, depth), _grads(fused, render, opacity, depth))
 
 
-def test_opacity_as_plain_image_and_float_exposure():
+@pytest.mark.parametrize("backward", BACKWARDS)
+def test_opacity_as_plain_image_and_float_exposure(backward):
     """(H, W) opacity (the readable functions accept it) and a = b = 0.0 as floats (MonoGS's initial map)."""
     cfg = PhotometricConfig()
     gt, render, opacity, valid, _, _ = _scene(3)
     mask, w = tracking_pixel_weights(gt, cfg, valid)
-    target = photometric_target(gt, cfg, mask=mask, weight=w, ssim_mask=valid)
+    target = photometric_target(gt, cfg, mask=mask, weight=w, ssim_mask=valid, backward=backward)
     out = []
     for tgt in (None, target):
         r, o = render.clone().requires_grad_(), opacity[0].clone().requires_grad_()
@@ -172,3 +178,26 @@ def test_bad_shapes_name_the_problem():
     target = photometric_target(gt, cfg)
     with pytest.raises(ValueError, match="render shape"):
         mapping_photometric_loss(gt[:, :-1], gt, cfg=cfg, a=0.0, b=0.0, target=target)
+
+
+@pytest.mark.parametrize("loss,bits,ssim,normalize,clamp", CASES[::3])
+def test_autograd_backward_is_bit_identical_in_float32(loss, bits, ssim, normalize, clamp):
+    """The default backward: the readable operations in the readable order, so float32 runs (the default dtype)
+    track exactly as before — the analytic backward differs in the last bits, which the tracking loop's
+    convergence test (``|tau| < 1e-4``) can turn into a different iteration count."""
+    cfg = PhotometricConfig(loss=loss, bitdepth=bits, ssim_term=ssim, normalize=normalize, clamp_render=clamp)
+    gt, render, opacity, valid, depth_gt, depth = (t.float() if t.is_floating_point() else t for t in _scene(2))
+    mask, w = tracking_pixel_weights(gt, cfg)
+    target = photometric_target(gt, cfg, mask=mask, weight=w)
+    readable = _grads(lambda r, o, d, a, b: tracking_loss(r, d, gt, depth_gt, cfg=cfg, a=a, b=b, opacity=o,
+                                                          pixel_weights=(mask, w)), render, opacity, depth)
+    fused = _grads(lambda r, o, d, a, b: tracking_loss(r, d, gt, depth_gt, cfg=cfg, a=a, b=b, opacity=o,
+                                                       target=target), render, opacity, depth)
+    assert torch.equal(readable[0], fused[0]) and readable[1] == fused[1]
+    for a, b in zip(readable[2], fused[2]):
+        assert torch.equal(a, b)
+
+
+def test_unknown_backward_is_an_error():
+    with pytest.raises(ValueError, match="backward"):
+        photometric_target(_scene(1)[0], PhotometricConfig(), backward="nope")

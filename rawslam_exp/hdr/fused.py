@@ -1,21 +1,29 @@
-"""The photometric term of ``rawslam_exp.hdr.loss`` as one autograd node with a hand-written backward, and the
-GT-side quantities it needs, computed once per frame (issue 14: "make every iteration cheaper").
+"""The photometric term of ``rawslam_exp.hdr.loss`` against a GT computed once per frame, with two backwards
+(issue 14: "make every iteration cheaper without computing less").
 
 Why: a tracking iteration evaluates the photometric term (exposure-corrected render → T → residual → opacity,
-mask, weight → normalisation; plus SSIM on the tonemapped images) 50–100 times against the same GT. The readable
-functions in ``loss.py`` recompute the GT half every time (T(I_GT), the SSIM tonemap of the GT, its windowed
-mean and variance) and autograd records ~60 small ops on a 14,400-pixel image, whose per-op overhead costs more
-than the arithmetic. Here:
+mask, weight → normalisation; plus SSIM on the tonemapped images) 50–100 times against the same GT, and a
+keyframe is mapped against hundreds of times. The readable functions in ``loss.py`` recompute the GT half every
+time (T(I_GT), the SSIM tonemap of the GT and its windowed moments, inside a 15-channel filter) and autograd
+records ~60 small ops on a 14,400-pixel image. Here:
 
-- :class:`PhotometricTarget` (built by :func:`photometric_target`) holds the GT-side tensors and the per-frame
-  masks and weight, so each iteration computes only the render's half;
-- :class:`FusedPhotometric` computes ``λ·L_SSIM + (1 − λ)·L_photo`` (or ``L_photo`` alone with the SSIM term
-  off) forward exactly as ``loss.py`` does, and its gradient analytically in one backward.
+- :class:`PhotometricTarget` (built by :func:`photometric_target`, cached on the backbone's ``View``) holds the
+  GT-side tensors and the frame's masks and weight, so an evaluation computes only the render's half
+  (9 filtered channels instead of 15);
+- ``backward="autograd"`` (default, :func:`photometric_autograd`): the readable operations on that half, in
+  their order — values and gradients equal the readable path's bit for bit, so runs track exactly as before;
+- ``backward="analytic"`` (:class:`FusedPhotometric`): the same forward as one autograd node with the gradient
+  written out (the SSIM window's adjoint as two matrix products). About 1 ms less per evaluation at 160×90, but
+  its gradients differ from autograd's in the last float32 bits, and the tracking loop's convergence test
+  (``|tau| < 1e-4``) can turn that into a different iteration count: a fixed 30-frame ``ours_hdr`` run moved
+  by up to 1.7 mm (frame 1 stopped at 60 instead of 37 iterations; ATE 0.196 vs 0.194 cm). Opt-in, for a
+  decision with a multi-seed ATE check.
 
-The readable functions stay the definitions: ``tests/test_fused_loss.py`` checks values and gradients against
-them in float64 (masks, both bit depths, both loss types, both normalisations, SSIM on/off, clamp on/off).
-The exposure affine and the clamp stay outside, as ordinary autograd ops (``exposure_corrected_render``).
-Images are single (3, H, W) frames here (the readable functions also take batches).
+The readable functions stay the definitions: ``tests/test_fused_loss.py`` checks values and gradients of both
+backwards against them in float64 (masks, both bit depths, both loss types, both normalisations, SSIM on/off,
+clamp on/off) and the default's bit-identity in float32. The exposure affine and the clamp stay outside, as
+ordinary autograd ops (``exposure_corrected_render``). Images are single (3, H, W) frames here (the readable
+functions also take batches).
 """
 from __future__ import annotations
 

@@ -424,9 +424,10 @@ def tracking_photometric_loss(
     None when the SSIM term is off), as floats.
 
     ``target`` (:func:`rawslam_exp.hdr.fused.photometric_target` of ``gt``, built once per frame with that
-    frame's mask, weight and SSIM mask): the same term through the fused path (the GT half cached, one autograd
-    node, equal to this function's to float rounding — ``tests/test_fused_loss.py``); ``pixel_weights`` and
-    ``valid``, when given, replace the target's mask and weight, and its SSIM mask.
+    frame's mask, weight and SSIM mask): the same term with the GT half computed once (``hdr.fused``; equal to
+    this function's bit for bit with the default autograd backward, to float rounding with the analytic one —
+    ``tests/test_fused_loss.py``); ``pixel_weights`` and ``valid``, when given, replace the target's mask and
+    weight, and its SSIM mask.
     """
     x = exposure_corrected_render(render, a, b, cfg.clamp_render)
     if target is not None:
