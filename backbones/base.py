@@ -95,7 +95,8 @@ class View:
         return torch.cat([self.trans, self.rot])
 
     def posed_w2c(self) -> torch.Tensor:
-        return apply_pose_delta(self.w2c, self.tau())
+        """The pose with the increment applied, differentiable in it (evaluated every iteration: analytic)."""
+        return apply_pose_delta(self.w2c, self.tau(), analytic=True)
 
     @torch.no_grad()
     def fold_increment(self) -> float:

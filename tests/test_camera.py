@@ -89,3 +89,19 @@ def test_analytic_se3_exp_matches_the_readable_value_and_jacobian(scale):
         torch.testing.assert_close(jb, ja, rtol=1e-10, atol=1e-13)
     assert torch.autograd.gradcheck(se3_exp_analytic, (torch.full((6,), 0.2, dtype=torch.float64, requires_grad=True),))
     assert se3_exp_analytic(torch.zeros(6, dtype=torch.float32)).dtype == torch.float32
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_analytic_pose_delta_at_zero_is_bit_identical(dtype):
+    """Where the backbones evaluate (tau = 0, the increment folded after each step) the analytic path gives the
+    readable value and gradient exactly, so trajectories do not move."""
+    g = torch.Generator().manual_seed(3)
+    w2c = se3_exp(torch.randn(6, generator=g, dtype=torch.float64)).to(dtype)
+    weight = torch.randn(4, 4, generator=g, dtype=dtype)
+    out = []
+    for analytic in (False, True):
+        tau = torch.zeros(6, dtype=dtype, requires_grad=True)
+        T = apply_pose_delta(w2c, tau, analytic=analytic)
+        (T * weight).sum().backward()
+        out.append((T.detach(), tau.grad))
+    assert torch.equal(out[0][0], out[1][0]) and torch.equal(out[0][1], out[1][1])

@@ -141,10 +141,14 @@ def se3_exp_analytic(tau: torch.Tensor) -> torch.Tensor:
     return _SE3ExpAnalytic.apply(tau)
 
 
-def apply_pose_delta(w2c: torch.Tensor, tau: torch.Tensor) -> torch.Tensor:
-    """MonoGS update: ``se3_exp(tau) @ w2c`` (increment left-multiplied on world-to-camera), through
-    :func:`se3_exp_analytic` (the readable :func:`se3_exp` computes the same matrix)."""
-    return se3_exp_analytic(tau.to(w2c.dtype)) @ w2c
+def apply_pose_delta(w2c: torch.Tensor, tau: torch.Tensor, *, analytic: bool = False) -> torch.Tensor:
+    """MonoGS update: ``se3_exp(tau) @ w2c`` (increment left-multiplied on world-to-camera).
+
+    ``analytic=True``: through :func:`se3_exp_analytic` (one autograd node, for a pose evaluated in every
+    optimiser iteration). At tau = 0 — where the backbones evaluate, folding the increment after every step — its
+    value and gradient equal :func:`se3_exp`'s bit for bit; elsewhere to float rounding (it computes in float64),
+    so folding an increment into a pose keeps the readable :func:`se3_exp`."""
+    return (se3_exp_analytic if analytic else se3_exp)(tau.to(w2c.dtype)) @ w2c
 
 
 def c2w_to_w2c(c2w: torch.Tensor) -> torch.Tensor:
