@@ -82,14 +82,18 @@ class View:
     depth: torch.Tensor
     rgb_mask: torch.Tensor  # MonoGS rgb_boundary mask, (1, H, W) bool
     visibility: torch.Tensor | None = None  # (N,) bool: Gaussians seen from this keyframe
-    # GT-side halves of the photometric terms against this frame, built once (``hdr.fused.photometric_target``)
-    targets: dict[str, PhotometricTarget] = field(default_factory=dict, repr=False)
+    # GT-side halves of the photometric terms against this frame (``hdr.fused.photometric_target``), with the
+    # image (and its version) they were built from
+    targets: dict[str, tuple[PhotometricTarget, torch.Tensor, int]] = field(default_factory=dict, repr=False)
 
-    def target(self, key: str, build: Callable[[], PhotometricTarget]) -> PhotometricTarget:
-        """The cached target ``key`` (tracking, mapping, …: each with its own masks), built on first use."""
-        if key not in self.targets:
-            self.targets[key] = build()
-        return self.targets[key]
+    def target(self, key: str, cfg: PhotometricConfig, build: Callable[[], PhotometricTarget]) -> PhotometricTarget:
+        """The cached target ``key`` (tracking, mapping, …: each with its own masks), built on first use and
+        again whenever the image or the photometric config is no longer the one it was built from."""
+        hit = self.targets.get(key)
+        if hit is None or hit[1] is not self.image or hit[2] != self.image._version or hit[0].cfg != cfg:
+            hit = (build(), self.image, self.image._version)
+            self.targets[key] = hit
+        return hit[0]
 
     def tau(self) -> torch.Tensor:
         return torch.cat([self.trans, self.rot])
@@ -323,7 +327,7 @@ class GaussianBackboneBase(Backbone):
             gmap, view = pairs[int(self.rng.integers(len(pairs)))]
             opt = optimizers.setdefault(id(gmap), self._refinement_optimizer(gmap))
             out = self._render(gmap, view.w2c.detach())
-            target = view.target("refine", lambda: photometric_target(view.image, pcfg))  # noqa: B023
+            target = view.target("refine", pcfg, lambda: photometric_target(view.image, pcfg))  # noqa: B023
             loss, _ = mapping_photometric_loss(out.color, view.image, cfg=pcfg, a=0.0, b=0.0, target=target)
             if not torch.isfinite(loss):
                 self.early_stop = f"non-finite loss in colour refinement iteration {it}"

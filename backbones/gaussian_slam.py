@@ -147,10 +147,10 @@ class GaussianSLAMBackbone(GaussianBackboneBase):
         weight = out.alpha.reshape(1, self.H, self.W) ** float(tr.alpha_power)
         valid = (view.depth > 0)[None]
         base_mask, w = base
-        target = view.target("track", lambda: photometric_target(view.image, self.pcfg, mask=base_mask & valid,
-                                                                 weight=w, ssim_mask=valid))
+        target = view.target("track", self.pcfg, lambda: photometric_target(view.image, self.pcfg))  # GT half only
         photo, stats = tracking_photometric_loss(out.color, view.image, cfg=self.pcfg, a=view.a, b=view.b,
-                                                 opacity=weight, target=target)
+                                                 opacity=weight, valid=valid, pixel_weights=(base_mask & valid, w),
+                                                 target=target)
         l_depth = weighted_depth_l1(out.depth, view.depth, valid, weight, self.pcfg.normalize)
         loss = float(tr.alpha) * photo + (1.0 - float(tr.alpha)) * l_depth
         stats["l_depth"] = float(l_depth.detach())
@@ -240,7 +240,7 @@ class GaussianSLAMBackbone(GaussianBackboneBase):
         for it in range(iters):
             v = views[int(self.rng.choice(len(views), p=p))]
             out = self._render(gmap, v.w2c.detach())
-            target = v.target("map", lambda: photometric_target(  # noqa: B023
+            target = v.target("map", self.pcfg, lambda: photometric_target(  # noqa: B023
                 v.image, self.pcfg, mask=(v.depth > 0)[None], ssim_mask=(v.depth > 0)[None]))
             loss, _ = mapping_loss(out.color, out.depth, v.image, v.depth, cfg=self.pcfg, a=v.a.detach(),
                                    b=v.b.detach(), isotropy=gmap.isotropy_loss(), target=target)

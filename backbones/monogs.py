@@ -122,7 +122,7 @@ class MonoGSBackbone(GaussianBackboneBase):
             w2c = view.posed_w2c() if view.index in pose_views else view.w2c
             out = self._render(self.map, w2c, acts)
             a, b = (0.0, 0.0) if initial else (view.a, view.b)  # MonoGS skips the affine in the initial map
-            target = view.target("map", lambda: photometric_target(  # noqa: B023
+            target = view.target("map", self.pcfg, lambda: photometric_target(  # noqa: B023
                 view.image, self.pcfg, mask=view.rgb_mask, ssim_mask=view.rgb_mask))
             loss, stats = mapping_loss(out.color, out.depth, view.image, view.depth, cfg=self.pcfg, a=a, b=b,
                                        target=target)
@@ -247,7 +247,8 @@ class MonoGSBackbone(GaussianBackboneBase):
                                 {"params": [view.a], "lr": float(tr.lr_exposure)},
                                 {"params": [view.b], "lr": float(tr.lr_exposure)}])
         mask, weight = tracking_pixel_weights(view.image, self.pcfg)
-        target = view.target("track", lambda: photometric_target(view.image, self.pcfg, mask=mask, weight=weight))
+        target = view.target("track", self.pcfg,
+                             lambda: photometric_target(view.image, self.pcfg, mask=mask, weight=weight))
         with torch.no_grad():
             acts = {k: v.detach() for k, v in self.map.activated().items()}
         stats, out, iters = {}, None, 0

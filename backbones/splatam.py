@@ -106,7 +106,8 @@ class SplaTAMBackbone(GaussianBackboneBase):
         sil = out.alpha.detach().reshape(1, self.H, self.W) > float(tr.sil_thres)
         mask = sil & (view.depth > 0)[None]
         base_mask, w = base
-        target = view.target("track", lambda: photometric_target(view.image, self.pcfg))  # masks: per iteration
+        # GT half only: the masks depend on the render, they come per iteration
+        target = view.target("track", self.pcfg, lambda: photometric_target(view.image, self.pcfg))
         photo, stats = tracking_photometric_loss(out.color, view.image, cfg=self.pcfg, a=view.a, b=view.b,
                                                  opacity=None, valid=mask, pixel_weights=(base_mask & mask, w),
                                                  target=target)
@@ -182,7 +183,7 @@ class SplaTAMBackbone(GaussianBackboneBase):
                 self._prune(opt)
             v = views[int(self.rng.integers(len(views)))]
             out = self._render(self.map, v.w2c.detach())
-            target = v.target("map", lambda: photometric_target(v.image, self.pcfg))  # noqa: B023
+            target = v.target("map", self.pcfg, lambda: photometric_target(v.image, self.pcfg))  # noqa: B023
             loss, stats = mapping_loss(out.color, out.depth, v.image, v.depth, cfg=self.pcfg, a=v.a.detach(),
                                        b=v.b.detach(), target=target)
             if not torch.isfinite(loss):

@@ -164,3 +164,28 @@ def test_no_backbone_imports_another():
                 if name.split(".")[0] == "backbones":
                     assert name in shared, f"{path.name} imports {name}"
     assert not (root / "_common.py").exists()
+
+
+def test_view_target_cache_follows_the_image_and_the_config():
+    """A View's cached photometric target is rebuilt when its image or the photometric config changes."""
+    import dataclasses
+
+    from backbones.base import View
+    from rawslam_exp.hdr.fused import photometric_target
+    from rawslam_exp.hdr.loss import PhotometricConfig
+
+    z = lambda n: torch.zeros(n)  # noqa: E731
+    view = View(index=0, w2c=torch.eye(4), rot=z(3), trans=z(3), a=z(1), b=z(1), image=torch.rand(3, 12, 14),
+                depth=torch.ones(12, 14), rgb_mask=torch.ones(1, 12, 14, dtype=torch.bool))
+    cfg = PhotometricConfig()
+    built = []
+    build = lambda c: lambda: built.append(1) or photometric_target(view.image, c)  # noqa: E731
+    t1 = view.target("track", cfg, build(cfg))
+    assert view.target("track", cfg, build(cfg)) is t1 and len(built) == 1
+    view.image = 1.0 - view.image  # a new image
+    t2 = view.target("track", cfg, build(cfg))
+    assert t2 is not t1 and torch.equal(t2.gt, view.image)
+    view.image.mul_(0.5)  # changed in place
+    assert torch.equal(view.target("track", cfg, build(cfg)).gt, view.image)
+    other = dataclasses.replace(cfg, loss="l1")
+    assert view.target("track", other, build(other)).cfg == other and len(built) == 4

@@ -7,6 +7,7 @@ from .loss import (PHOTOMETRIC_LOSSES, TRACKING_WEIGHTINGS, PhotometricConfig, d
                    rgb_boundary_mask, scharr_gradient_magnitude, scharr_weight, ssim_combination, ssim_dissimilarity,
                    ssim_loss, ssim_map, tracking_loss, tracking_photometric_loss, tracking_pixel_weights)
 from .tonemap import exposure_affine, reinhard, tonemap_for_ssim
+from .fused import FusedPhotometric, PhotometricTarget, fused_photometric, photometric_target
 
 __all__ = [
     "alpha_threshold_for_bits", "mask_thresholds", "radiance_matched_threshold",
@@ -17,4 +18,5 @@ __all__ = [
     "scharr_gradient_magnitude", "scharr_weight", "ssim_combination", "ssim_dissimilarity", "ssim_loss", "ssim_map",
     "tracking_loss", "tracking_photometric_loss", "tracking_pixel_weights",
     "exposure_affine", "reinhard", "tonemap_for_ssim",
+    "FusedPhotometric", "PhotometricTarget", "fused_photometric", "photometric_target",
 ]
