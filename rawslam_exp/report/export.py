@@ -19,21 +19,11 @@ from pathlib import Path
 
 import pandas as pd
 
-from rawslam_exp.report.load import RUNS_FILE_COLUMNS, ReportError, client_for, experiment_id
+from rawslam_exp.report.load import RUNS_FILE_COLUMNS, ReportError, client_for, experiment_id, search_all_runs
 
 #: The runs a table reads (MLflow filter strings, OR-ed).
 EXPORT_FILTERS = ("tags.`rawslam.role` = 'seed'", "tags.`rawslam.diagnostic` = 'basin'")
 SKIPPED_METRIC_PREFIXES = ("frame/", "system/")
-
-
-def _search_all(client, exp_id: str, filt: str) -> list:
-    runs, token = [], None
-    while True:
-        page = client.search_runs([exp_id], filter_string=filt, max_results=1000, page_token=token)
-        runs.extend(page)
-        token = page.token
-        if not token:
-            return runs
 
 
 def runs_frame(uri: str, experiments: list[str]) -> pd.DataFrame:
@@ -45,7 +35,7 @@ def runs_frame(uri: str, experiments: list[str]) -> pd.DataFrame:
     for name in experiments:
         exp_id = experiment_id(client, uri, name)
         for filt in EXPORT_FILTERS:
-            for run in _search_all(client, exp_id, filt):
+            for run in search_all_runs(client, exp_id, filt):
                 if run.info.run_id in seen:
                     continue
                 seen.add(run.info.run_id)

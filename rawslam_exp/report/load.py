@@ -85,13 +85,18 @@ def search_seed_runs(uri: str, experiment: str, extra_filter: str = "") -> pd.Da
     client = client_for(uri)
     exp_id = experiment_id(client, uri, experiment)
     filt = "tags.`rawslam.role` = 'seed'" + (f" and {extra_filter}" if extra_filter else "")
+    return runs_frame(search_all_runs(client, exp_id, filt))
+
+
+def search_all_runs(client, exp_id: str, filter_string: str) -> list:
+    """Every run of one experiment that matches ``filter_string``, page by page."""
     runs, token = [], None
     while True:
-        page = client.search_runs([exp_id], filter_string=filt, max_results=1000, page_token=token)
+        page = client.search_runs([exp_id], filter_string=filter_string, max_results=1000, page_token=token)
         runs.extend(page)
         token = page.token
         if not token:
-            return runs_frame(runs)
+            return runs
 
 
 def _norm(value: str | None) -> str | None:
