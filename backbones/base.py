@@ -33,6 +33,7 @@ from rawslam_exp.config import choice_str
 from rawslam_exp.data.frame import Frame
 from rawslam_exp.engine.camera import apply_pose_delta
 from rawslam_exp.engine.gaussians import GaussianMap, MapLearningRates
+from rawslam_exp.engine.optim import adam
 from rawslam_exp.engine.render import RenderOutput, rasterize
 from rawslam_exp.hdr.bitdepth import alpha_threshold_for_bits, mask_thresholds
 from rawslam_exp.hdr.color import make_color_param
@@ -56,7 +57,8 @@ def photometric_config(cfg) -> PhotometricConfig:
         edge_threshold=float(cfg.weighting.edge_threshold), scharr_eps=float(cfg.weighting.eps),
         scharr_floor=float(cfg.weighting.floor), tracking_alpha=float(bb.tracking.alpha),
         mapping_alpha=float(bb.mapping.alpha), isotropy_weight=float(bb.mapping.isotropy_weight),
-        clamp_render=bool(cfg.loss.clamp_render), normalize=choice_str(cfg.loss.normalize))
+        clamp_render=bool(cfg.loss.clamp_render), normalize=choice_str(cfg.loss.normalize),
+        backward=str(cfg.engine.photometric_backward))
 
 
 def color_param_kwargs(cfg) -> dict:
@@ -107,7 +109,7 @@ class View:
         """MonoGS ``update_pose``: w2c ← exp(tau)·w2c, tau ← 0; returns |tau| for the convergence test."""
         tau = self.tau()
         norm = float(tau.norm())
-        self.w2c.copy_(apply_pose_delta(self.w2c, tau))
+        self.w2c.copy_(apply_pose_delta(self.w2c, tau, analytic=True))
         self.rot.zero_()
         self.trans.zero_()
         return norm
@@ -239,7 +241,7 @@ class GaussianBackboneBase(Backbone):
         groups = [{"params": [view.rot], "lr": float(tr.lr_rot)}, {"params": [view.trans], "lr": float(tr.lr_trans)}]
         if self.exposure:
             groups += [{"params": [view.a], "lr": float(tr.lr_exposure)}, {"params": [view.b], "lr": float(tr.lr_exposure)}]
-        return torch.optim.Adam(groups)
+        return adam(groups)
 
     def _base_pixel_weights(self, image: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
         """Mask and weight of the ``weighting`` switch for one GT frame.

@@ -33,6 +33,7 @@ from rawslam_exp.config import choice_str
 from rawslam_exp.data.frame import Frame
 from rawslam_exp.engine.camera import c2w_to_w2c, w2c_to_c2w
 from rawslam_exp.engine.gaussians import GaussianMap
+from rawslam_exp.engine.optim import adam
 from rawslam_exp.hdr.fused import photometric_target
 from rawslam_exp.hdr.loss import mapping_loss, tracking_loss, tracking_pixel_weights
 
@@ -159,7 +160,7 @@ class MonoGSBackbone(GaussianBackboneBase):
                 groups += [{"params": [v.rot], "lr": float(tr.lr_rot) * scale},
                            {"params": [v.trans], "lr": float(tr.lr_trans) * scale}]
             groups += [{"params": [v.a], "lr": float(tr.lr_exposure)}, {"params": [v.b], "lr": float(tr.lr_exposure)}]
-        self.kf_opt = torch.optim.Adam(groups) if groups else None
+        self.kf_opt = adam(groups) if groups else None
 
     def _pose_views(self) -> set[int]:
         anchor = self.kf_indices[0]
@@ -242,7 +243,7 @@ class MonoGSBackbone(GaussianBackboneBase):
 
     def _track(self, view: View) -> dict:
         tr = self.bb.tracking
-        opt = torch.optim.Adam([{"params": [view.rot], "lr": float(tr.lr_rot)},
+        opt = adam([{"params": [view.rot], "lr": float(tr.lr_rot)},
                                 {"params": [view.trans], "lr": float(tr.lr_trans)},
                                 {"params": [view.a], "lr": float(tr.lr_exposure)},
                                 {"params": [view.b], "lr": float(tr.lr_exposure)}])

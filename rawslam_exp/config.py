@@ -161,6 +161,10 @@ class EngineConfig:
     # The longest gap between keyframes, in frames, for backbones whose keyframe rule can leave one alone for
     # a short run (monogs); None: the backbone's own rule. debug=smoke sets it so every metric exists.
     max_keyframe_gap: Optional[int] = None
+    # How the photometric term against a frame's cached GT half is differentiated (rawslam_exp.hdr.fused):
+    # kernel (numba, value and gradients in one pass), analytic (one torch node), autograd (the readable ops).
+    # Same term; the three differ in float rounding only (tests/test_fused_loss.py).
+    photometric_backward: str = "kernel"
 
 
 @dataclass

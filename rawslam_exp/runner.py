@@ -68,13 +68,20 @@ def scene_info(scene) -> SceneInfo:
 
 
 def warm_up_kernels(cfg: DictConfig) -> None:
-    """Compile (or load from numba's cache) the fast rasterizer outside the timed loop: FPS excludes JIT.
-    Every kernel signature of the run's dtype (forward, mapping and tracking backward) is covered."""
-    if choice_str(cfg.engine.rasterizer) != "fast" or choice_str(cfg.engine.device) != "cpu":
+    """Compile (or load from numba's cache) the numba kernels outside the timed loop: FPS excludes JIT. Every
+    kernel signature of the run's dtype is covered: the fast rasterizer's (forward, mapping and tracking
+    backward) and, with ``engine.photometric_backward=kernel``, the photometric term's."""
+    if choice_str(cfg.engine.device) != "cpu":
         return
-    from rawslam_exp.engine.render import fast
+    dtypes = (choice_str(cfg.engine.dtype),)
+    if str(cfg.engine.photometric_backward) == "kernel":
+        from rawslam_exp.hdr import fused
 
-    fast.warm_up(dtypes=(choice_str(cfg.engine.dtype),))
+        fused.warm_up(dtypes=dtypes)
+    if choice_str(cfg.engine.rasterizer) == "fast":
+        from rawslam_exp.engine.render import fast
+
+        fast.warm_up(dtypes=dtypes)
 
 
 def run_frames(cfg: DictConfig, scene, backbone, *, progress: bool = True, label: str = "") -> str | None:

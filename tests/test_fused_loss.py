@@ -1,8 +1,8 @@
 """The cached-target photometric path (``rawslam_exp.hdr.fused``: the GT half in a PhotometricTarget; backward by
-autograd on the readable operations, or analytic in one node) against the readable functions of
-``rawslam_exp.hdr.loss``, which stay the definitions: loss values, stats and gradients (render, opacity, exposure
-a and b) in float64 to 1e-10 relative, and, for the default autograd backward, bit for bit in float32 (what keeps
-a run's trajectory unchanged).
+numba kernels forming value and gradients in one pass (default), analytic in one torch node, or autograd on the
+readable operations) against the readable functions of ``rawslam_exp.hdr.loss``, which stay the definitions: loss
+values, stats and gradients (render, opacity, exposure a and b) in float64 to 1e-10 relative; in float32, the
+autograd backward bit for bit and the kernel to float32 rounding.
 """
 from __future__ import annotations
 
@@ -182,13 +182,14 @@ def test_bad_shapes_name_the_problem():
 
 @pytest.mark.parametrize("loss,bits,ssim,normalize,clamp", CASES[::3])
 def test_autograd_backward_is_bit_identical_in_float32(loss, bits, ssim, normalize, clamp):
-    """The default backward: the readable operations in the readable order, so float32 runs (the default dtype)
-    track exactly as before — the analytic backward differs in the last bits, which the tracking loop's
-    convergence test (``|tau| < 1e-4``) can turn into a different iteration count."""
+    """``engine.photometric_backward=autograd``: the readable operations in the readable order, so float32 runs
+    (the default dtype) track exactly as the readable path — the kernel and analytic backwards differ in the last
+    bits, which the tracking loop's convergence test (``|tau| < 1e-4``) can turn into a different iteration
+    count."""
     cfg = PhotometricConfig(loss=loss, bitdepth=bits, ssim_term=ssim, normalize=normalize, clamp_render=clamp)
     gt, render, opacity, valid, depth_gt, depth = (t.float() if t.is_floating_point() else t for t in _scene(2))
     mask, w = tracking_pixel_weights(gt, cfg)
-    target = photometric_target(gt, cfg, mask=mask, weight=w)
+    target = photometric_target(gt, cfg, mask=mask, weight=w, backward="autograd")
     readable = _grads(lambda r, o, d, a, b: tracking_loss(r, d, gt, depth_gt, cfg=cfg, a=a, b=b, opacity=o,
                                                           pixel_weights=(mask, w)), render, opacity, depth)
     fused = _grads(lambda r, o, d, a, b: tracking_loss(r, d, gt, depth_gt, cfg=cfg, a=a, b=b, opacity=o,
@@ -198,6 +199,50 @@ def test_autograd_backward_is_bit_identical_in_float32(loss, bits, ssim, normali
         assert torch.equal(a, b)
 
 
+@pytest.mark.parametrize("loss,bits,ssim,normalize,clamp", CASES[1::3])
+def test_kernel_backward_in_float32_is_close(loss, bits, ssim, normalize, clamp):
+    """The default ``kernel`` backward in float32 (the runs' dtype): its arithmetic is float32 as the readable
+    path's, in another order, so value and gradients agree to float32 rounding, not bit for bit."""
+    cfg = PhotometricConfig(loss=loss, bitdepth=bits, ssim_term=ssim, normalize=normalize, clamp_render=clamp)
+    gt, render, opacity, valid, depth_gt, depth = (t.float() if t.is_floating_point() else t for t in _scene(4))
+    mask, w = tracking_pixel_weights(gt, cfg)
+    target = photometric_target(gt, cfg, mask=mask, weight=w, backward="kernel")
+    readable = _grads(lambda r, o, d, a, b: tracking_loss(r, d, gt, depth_gt, cfg=cfg, a=a, b=b, opacity=o,
+                                                          pixel_weights=(mask, w)), render, opacity, depth)
+    fused = _grads(lambda r, o, d, a, b: tracking_loss(r, d, gt, depth_gt, cfg=cfg, a=a, b=b, opacity=o,
+                                                       target=target), render, opacity, depth)
+    assert fused[0].dtype == torch.float32
+    assert float(fused[0]) == pytest.approx(float(readable[0]), rel=1e-5)
+    for name, a, b in zip(("render", "opacity", "depth", "a", "b"), readable[2], fused[2]):
+        assert b.dtype == torch.float32, name
+        assert float((a - b).abs().max()) <= 1e-4 * (float(a.abs().max()) or 1.0), name
+
+
+def test_default_backward_is_the_configs():
+    """``photometric_target`` without ``backward`` takes ``PhotometricConfig.backward`` (``engine.photometric_backward``)."""
+    gt = _scene(1)[0]
+    assert photometric_target(gt, PhotometricConfig()).backward == "kernel"
+    assert photometric_target(gt, PhotometricConfig(backward="autograd")).backward == "autograd"
+
+
 def test_unknown_backward_is_an_error():
     with pytest.raises(ValueError, match="backward"):
         photometric_target(_scene(1)[0], PhotometricConfig(), backward="nope")
+
+
+def test_kernel_evaluation_after_warm_up_compiles_nothing():
+    from numba.core import event
+
+    from rawslam_exp.hdr import fused
+
+    fused.warm_up(dtypes=("float32", "float64"))
+    with event.install_recorder("numba:compile") as rec:
+        for dtype in (torch.float32, torch.float64):
+            for loss, bits, ssim, clamp in (("reinhard", 16, True, False), ("l1", 8, False, True)):
+                cfg = PhotometricConfig(loss=loss, bitdepth=bits, ssim_term=ssim, clamp_render=clamp)
+                gt, render, opacity, valid, depth_gt, depth = (t.to(dtype) if t.is_floating_point() else t
+                                                               for t in _scene(5))
+                _grads(lambda r, o, d, a, b: tracking_loss(  # noqa: B023
+                    r, d, gt, depth_gt, cfg=cfg, a=a, b=b, opacity=o,  # noqa: B023
+                    target=photometric_target(gt, cfg, backward="kernel")), render, opacity, depth)  # noqa: B023
+    assert rec.buffer == [], [ev for _, ev in rec.buffer][:3]

@@ -100,32 +100,51 @@ def _coeffs_and_slopes(x: float) -> tuple[float, float, float, float, float, flo
     return a, b, c, da, db, dc
 
 
+def _se3_exp_f64(v: np.ndarray, jacobian: bool) -> tuple[np.ndarray, np.ndarray | None]:
+    """exp of the twist ``v`` (6,) = (ρ, φ) in float64 NumPy (:func:`se3_exp`'s coefficients and Taylor switch),
+    and with ``jacobian`` its (6, 16) Jacobian. At v = 0 (where the backbones evaluate: they fold the increment
+    after every step) both are constants, I and the generators, returned without computing them — the same
+    numbers the general formula gives there (A = 1, W = 0, ρ = 0)."""
+    if not v.any():
+        return _EYE4, (_JAC0 if jacobian else None)
+    rho, phi = v[:3], v[3:]
+    W = np.einsum("k,kij->ij", phi, _GEN)
+    W2 = W @ W
+    a, b, c, da, db, dc = _coeffs_and_slopes(float(phi @ phi))
+    eye = np.eye(3)
+    R = eye + a * W + b * W2
+    V = eye + b * W + c * W2
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R, V @ rho
+    if not jacobian:
+        return T, None
+    J = np.zeros((6, 4, 4))
+    J[:3, :3, 3] = V.T  # ∂t/∂ρ_k = V e_k
+    for k in range(3):
+        E = _GEN[k]
+        dx = 2.0 * phi[k]
+        dW2 = E @ W + W @ E
+        J[3 + k, :3, :3] = da * dx * W + a * E + db * dx * W2 + b * dW2
+        J[3 + k, :3, 3] = (db * dx * W + b * E + dc * dx * W2 + c * dW2) @ rho
+    return T, J.reshape(6, 16)
+
+
+_EYE4 = np.eye(4)
+_JAC0 = np.zeros((6, 4, 4))
+_JAC0[:3, :3, 3] = np.eye(3)
+_JAC0[3:, :3, :3] = _GEN
+_JAC0 = _JAC0.reshape(6, 16)
+_EYE4.flags.writeable = _JAC0.flags.writeable = False
+
+
 class _SE3ExpAnalytic(torch.autograd.Function):
     """:func:`se3_exp` with its 4×4×6 Jacobian written out (float64 NumPy on six numbers): the autograd graph of
     the Rodrigues formula is ~300 tiny torch ops per pose per iteration, more than 1 ms on a CPU."""
 
     @staticmethod
     def forward(ctx, tau: torch.Tensor) -> torch.Tensor:
-        v = tau.detach().to("cpu", torch.float64).numpy()
-        rho, phi = v[:3], v[3:]
-        W = np.einsum("k,kij->ij", phi, _GEN)
-        W2 = W @ W
-        a, b, c, da, db, dc = _coeffs_and_slopes(float(phi @ phi))
-        eye = np.eye(3)
-        R = eye + a * W + b * W2
-        V = eye + b * W + c * W2
-        T = np.eye(4)
-        T[:3, :3], T[:3, 3] = R, V @ rho
-        J = np.zeros((6, 4, 4))
-        J[:3, :3, 3] = V.T  # ∂t/∂ρ_k = V e_k
-        for k in range(3):
-            E = _GEN[k]
-            dx = 2.0 * phi[k]
-            dW2 = E @ W + W @ E
-            J[3 + k, :3, :3] = da * dx * W + a * E + db * dx * W2 + b * dW2
-            J[3 + k, :3, 3] = (db * dx * W + b * E + dc * dx * W2 + c * dW2) @ rho
-        ctx.jac = J.reshape(6, 16)
-        return torch.from_numpy(T).to(device=tau.device, dtype=tau.dtype)
+        T, ctx.jac = _se3_exp_f64(tau.detach().to("cpu", torch.float64).numpy(), jacobian=True)
+        return torch.from_numpy(T.copy()).to(device=tau.device, dtype=tau.dtype)
 
     @staticmethod
     def backward(ctx, g: torch.Tensor) -> torch.Tensor:
@@ -145,9 +164,9 @@ def apply_pose_delta(w2c: torch.Tensor, tau: torch.Tensor, *, analytic: bool = F
     """MonoGS update: ``se3_exp(tau) @ w2c`` (increment left-multiplied on world-to-camera).
 
     ``analytic=True``: through :func:`se3_exp_analytic` (one autograd node, for a pose evaluated in every
-    optimiser iteration). At tau = 0 — where the backbones evaluate, folding the increment after every step — its
-    value and gradient equal :func:`se3_exp`'s bit for bit; elsewhere to float rounding (it computes in float64),
-    so folding an increment into a pose keeps the readable :func:`se3_exp`."""
+    optimiser iteration, and for folding an increment into a pose: float64 NumPy instead of ~300 torch ops). At
+    tau = 0 — where the backbones evaluate, folding the increment after every step — its value and gradient
+    equal :func:`se3_exp`'s bit for bit; elsewhere to float rounding (it computes in float64)."""
     return (se3_exp_analytic if analytic else se3_exp)(tau.to(w2c.dtype)) @ w2c
 
 

@@ -30,6 +30,8 @@ from torch import Tensor, nn
 
 from rawslam_exp.hdr.color import ColorParam, make_color_param
 
+from .optim import adam
+
 #: Names of the trained per-Gaussian tensors, also the Adam param-group names.
 PARAM_NAMES = ("means", "log_scales", "quats", "opacity_logits", "features")
 
@@ -224,7 +226,7 @@ class GaussianMap:
 
     def make_optimizer(self, lrs: MapLearningRates | None = None) -> torch.optim.Adam:
         """Adam over :meth:`param_groups` with MonoGS's ``eps=1e-15``."""
-        return torch.optim.Adam(self.param_groups(lrs), lr=0.0, eps=1e-15)
+        return adam(self.param_groups(lrs), lr=0.0, eps=1e-15)
 
     def _replace(self, optimizer: torch.optim.Optimizer | None, new_param, new_state) -> None:
         """Swap every per-Gaussian tensor for ``new_param(name, old)``; in ``optimizer``, move its state and

@@ -1,5 +1,5 @@
-"""The photometric term of ``rawslam_exp.hdr.loss`` against a GT computed once per frame, with two backwards
-(issue 14: "make every iteration cheaper without computing less").
+"""The photometric term of ``rawslam_exp.hdr.loss`` against a GT computed once per frame, with three backwards
+(issue 14: "make every iteration cheaper without computing less"), chosen by ``engine.photometric_backward``.
 
 Why: a tracking iteration evaluates the photometric term (exposure-corrected render → T → residual → opacity,
 mask, weight → normalisation; plus SSIM on the tonemapped images) 50–100 times against the same GT, and a
@@ -10,38 +10,42 @@ records ~60 small ops on a 14,400-pixel image. Here:
 - :class:`PhotometricTarget` (built by :func:`photometric_target`, cached on the backbone's ``View``) holds the
   GT-side tensors and the frame's masks and weight, so an evaluation computes only the render's half
   (9 filtered channels instead of 15);
-- ``backward="autograd"`` (default, :func:`photometric_autograd`): the readable operations on that half, in
-  their order — values and gradients equal the readable path's bit for bit, so runs track exactly as before;
-- ``backward="analytic"`` (:class:`FusedPhotometric`): the same forward as one autograd node with the gradient
-  written out (the SSIM window's adjoint as two matrix products). About 1 ms less per evaluation at 160×90, but
-  its gradients differ from autograd's in the last float32 bits, and the tracking loop's convergence test
-  (``|tau| < 1e-4``) can turn that into a different iteration count: a fixed 30-frame ``ours_hdr`` run moved
-  by up to 1.7 mm (frame 1 stopped at 60 instead of 37 iterations; ATE 0.196 vs 0.194 cm). Opt-in, for a
-  decision with a multi-seed ATE check.
+- ``backward="kernel"`` (default, :class:`PhotometricKernel`): exposure affine, clamp, the term and all its
+  gradients in one pass of numba kernels (``_photometric_kernels.py``), one autograd node;
+- ``backward="analytic"`` (:class:`FusedPhotometric`): the same forward in torch ops as one autograd node with
+  the gradient written out (the SSIM window's adjoint as two matrix products);
+- ``backward="autograd"`` (:func:`photometric_autograd`): the readable operations on that half, in their order —
+  values and gradients equal the readable path's bit for bit.
 
-The readable functions stay the definitions: ``tests/test_fused_loss.py`` checks values and gradients of both
-backwards against them in float64 (masks, both bit depths, both loss types, both normalisations, SSIM on/off,
-clamp on/off) and the default's bit-identity in float32. The exposure affine and the clamp stay outside, as
-ordinary autograd ops (``exposure_corrected_render``). Images are single (3, H, W) frames here (the readable
-functions also take batches).
+The kernel and analytic gradients differ from autograd's in the last float32 bits, and the tracking loop's
+convergence test (``|tau| < 1e-4``) can turn that into a different iteration count, so a trajectory moves by
+float noise (a fixed 30-frame ``ours_hdr`` run moved by up to 1.7 mm with the analytic backward); the ATE over
+seeds is what stays (README, "Speed"). The readable functions stay the definitions: ``tests/test_fused_loss.py``
+checks values and gradients of every backward against them in float64 (masks, both bit depths, both loss types,
+both normalisations, SSIM on/off, clamp on/off), the autograd one's bit-identity and the kernel's closeness in
+float32. Images are single (3, H, W) frames here (the readable functions also take batches).
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 import torch.nn.functional as nn_f
 from torch import Tensor
 
+from . import _photometric_kernels as pk
 from .loss import (NORMALIZATIONS, PHOTOMETRIC_TRANSFORMS, SSIM_SIGMA, SSIM_WINDOW, PhotometricConfig, _gaussian_1d,
-                   pixel_weight_stats)
+                   exposure_corrected_render, pixel_weight_stats)
 from .tonemap import SSIM_GAMMA, TONEMAP_EPS, tonemap_for_ssim
 
 _C1, _C2 = 0.01 ** 2, 0.03 ** 2  # SSIM constants, as ``loss.ssim_map``
 
-#: How the target's term is differentiated: ``analytic`` (:class:`FusedPhotometric`, one node) or ``autograd``
-#: (:func:`photometric_autograd`, the readable operations on the render's half: the readable gradients' bits).
-BACKWARDS = ("analytic", "autograd")
+#: How the target's term is differentiated: ``kernel`` (:class:`PhotometricKernel`: exposure affine, clamp and
+#: the whole term with its gradients in numba, one node), ``analytic`` (:class:`FusedPhotometric`, one node, torch
+#: ops) or ``autograd`` (:func:`photometric_autograd`, the readable operations on the render's half: the readable
+#: gradients' bits).
+BACKWARDS = ("kernel", "analytic", "autograd")
 
 
 class _GaussianWindow:
@@ -141,19 +145,48 @@ class PhotometricTarget:
     mean_weight: float
     window: _GaussianWindow
     backward: str = "autograd"
+    _kernel_arrays: dict | None = None
 
     def photometric(self, x: Tensor, *, opacity: Tensor | None = None,
                     pixel_weights: tuple[Tensor, Tensor | None] | None = None, ssim_mask: Tensor | None = None):
-        """:func:`fused_photometric` against this target (what ``loss.py``'s objectives call)."""
+        """:func:`fused_photometric` of an exposure-corrected render ``x`` against this target."""
         return fused_photometric(x, self, opacity=opacity, pixel_weights=pixel_weights, ssim_mask=ssim_mask)
+
+    def photometric_of_render(self, render: Tensor, a, b, *, opacity: Tensor | None = None,
+                              pixel_weights: tuple[Tensor, Tensor | None] | None = None,
+                              ssim_mask: Tensor | None = None):
+        """The term of a raw render: ``exposure_corrected_render(render, a, b, cfg.clamp_render)`` then
+        :meth:`photometric`; with ``backward="kernel"`` all of it in one node (:class:`PhotometricKernel`).
+        What ``loss.py``'s objectives call."""
+        if self.backward != "kernel":
+            x = exposure_corrected_render(render, a, b, self.cfg.clamp_render)
+            return self.photometric(x, opacity=opacity, pixel_weights=pixel_weights, ssim_mask=ssim_mask)
+        m, w, ms = _masks(render, self, pixel_weights, ssim_mask)
+        photo, l_photo, l_ssim = PhotometricKernel.apply(render, a, b, opacity, self, m, w, ms)
+        return photo, l_photo, (l_ssim if self.cfg.ssim_term else None)
+
+    def kernel_arrays(self) -> dict:
+        """The target's tensors as flat numpy arrays for :class:`PhotometricKernel` (built once; views, no copy)."""
+        if self._kernel_arrays is None:
+            flat = lambda t: t.detach().reshape(-1).contiguous().numpy()  # noqa: E731
+            dt = self.gt.numpy().dtype
+            arr = {"t_gt": flat(self.t_gt), "ones": np.ones(self.gt[0].numel(), dtype=dt),
+                   "k": self.window.k.detach().cpu().numpy().astype(dt)}
+            if self.cfg.ssim_term:
+                for name in ("ssim_gt", "mu_y", "mu_y2", "sigma_y2"):
+                    arr[name] = flat(getattr(self, name))
+            self._kernel_arrays = arr
+        return self._kernel_arrays
 
 
 @torch.no_grad()
 def photometric_target(gt: Tensor, cfg: PhotometricConfig, *, mask: Tensor | None = None,
                        weight: Tensor | None = None, ssim_mask: Tensor | None = None,
-                       backward: str = "autograd") -> PhotometricTarget:
+                       backward: str | None = None) -> PhotometricTarget:
     """The GT-side half of the photometric term of ``gt`` (3, H, W) under ``cfg``, with the frame's constant
-    photometric mask / weight (e.g. ``loss.tracking_pixel_weights``) and SSIM mask (``valid``)."""
+    photometric mask / weight (e.g. ``loss.tracking_pixel_weights``) and SSIM mask (``valid``); ``backward``
+    (one of :data:`BACKWARDS`) None: ``cfg.backward``."""
+    backward = cfg.backward if backward is None else backward
     if gt.ndim != 3 or gt.shape[0] != 3:
         raise ValueError(f"photometric_target: expected a (3, H, W) GT image, got shape {tuple(gt.shape)}")
     if backward not in BACKWARDS:
@@ -293,13 +326,8 @@ def photometric_autograd(x: Tensor, opacity: Tensor | None, target: PhotometricT
     return cfg.lam * l_ssim + (1.0 - cfg.lam) * l_photo, l_photo.detach(), l_ssim.detach()
 
 
-def fused_photometric(x: Tensor, target: PhotometricTarget, *, opacity: Tensor | None = None,
-                      pixel_weights: tuple[Tensor, Tensor | None] | None = None,
-                      ssim_mask: Tensor | None = None) -> tuple[Tensor, Tensor, Tensor | None]:
-    """``(photo, l_photo, l_ssim)`` (``l_ssim`` None with the SSIM term off) of the exposure-corrected render
-    ``x`` against ``target``. ``pixel_weights`` = (bool mask, weight or None for 1) replaces the target's mask
-    and weight together, ``ssim_mask`` its SSIM mask (a per-iteration mask such as SplaTAM's silhouette); None:
-    the target's."""
+def _masks(x: Tensor, target: PhotometricTarget, pixel_weights, ssim_mask):
+    """(m, w, ms) of an evaluation: the target's, or ``pixel_weights`` = (mask, weight) and ``ssim_mask``."""
     if x.ndim != 3 or x.shape != target.gt.shape:
         raise ValueError(f"fused photometric loss: render shape {tuple(x.shape)} != target {tuple(target.gt.shape)}")
     if pixel_weights is None:
@@ -308,8 +336,118 @@ def fused_photometric(x: Tensor, target: PhotometricTarget, *, opacity: Tensor |
         m = _mask_float(pixel_weights[0], x)
         w = None if pixel_weights[1] is None else pixel_weights[1].detach().to(x.dtype).reshape(1, *x.shape[-2:])
     ms = _mask_float(ssim_mask, x) if ssim_mask is not None else target.ssim_mask
+    return m, w, ms
+
+
+def _channels(v, np_dtype) -> np.ndarray:
+    """An exposure parameter (float, (), (1,) or (3,)) as a (3,) array in the data dtype."""
+    t = torch.as_tensor(v.detach() if isinstance(v, Tensor) else v, dtype=torch.float64).reshape(-1)
+    if t.numel() not in (1, 3):
+        raise ValueError(f"photometric kernel: exposure parameter of {t.numel()} values (expected 1 or 3)")
+    return np.ascontiguousarray(t.expand(3).numpy().astype(np_dtype))
+
+
+def _channel_grad(g3: np.ndarray, like, dtype) -> Tensor | None:
+    """The (3,) per-channel gradient sums reduced to the parameter's shape (autograd's broadcast rule)."""
+    if not isinstance(like, Tensor):
+        return None
+    g = torch.from_numpy(g3)
+    g = g if like.numel() == 3 else g.sum().reshape(1)
+    return g.reshape(like.shape).to(dtype)
+
+
+class PhotometricKernel(torch.autograd.Function):
+    """``(photo, l_photo, l_ssim)`` of a raw render (3, H, W) with exposure ``a``, ``b`` (floats or tensors of 1
+    or 3 values) against a :class:`PhotometricTarget`: what :class:`FusedPhotometric` computes from
+    ``exposure_corrected_render(render, a, b, cfg.clamp_render)``, with the affine, the clamp and all gradients
+    formed in one pass of numba kernels (``hdr/_photometric_kernels.py``; the render's dtype, sums in float64).
+    The forward stores the gradients; the backward only scales them. Differentiable in ``render``, ``a``, ``b``
+    and ``opacity``."""
+
+    @staticmethod
+    def forward(ctx, render: Tensor, a, b, opacity: Tensor | None, target: PhotometricTarget, m: Tensor | None,
+                w: Tensor | None, ms: Tensor | None):
+        cfg = target.cfg
+        arr = target.kernel_arrays()
+        dtype = render.dtype
+        C, H, W = render.shape
+        n = render.numel()
+        R = render.detach().reshape(-1).contiguous().numpy()
+        dt = R.dtype
+        ea = np.exp(_channels(a, np.float64)).astype(dt)
+        b3 = _channels(b, dt)
+
+        def plane(t):
+            return arr["ones"] if t is None else t.detach().reshape(-1).contiguous().numpy()
+
+        mw = plane(m) if w is None else (plane(m) * plane(w) if m is not None else plane(w))
+        x, gx = np.empty(n, dt), np.empty(n, dt)
+        go = np.empty(H * W, dt)
+        l_photo = pk.photometric_pixels(R, ea, b3, plane(opacity), arr["t_gt"], mw,
+                                        dt.type(1.0 / float(_divisor(m, n, cfg.normalize))), cfg.loss == "reinhard",
+                                        cfg.clamp_render, x, gx, go)
+        l_ssim = 0.0
+        photo = l_photo
+        if cfg.ssim_term:
+            xt = torch.from_numpy(x)
+            xs = tonemap_for_ssim(xt, cfg.bitdepth).numpy()  # torch's vectorised pow
+            stack = np.empty(3 * n, dt)
+            pk.ssim_moments(xs, arr["ssim_gt"], stack)
+            filt = np.empty_like(stack)
+            pk.window_filter(stack, arr["k"], H, W, filt)
+            inv_den_s = dt.type(1.0 / float(_divisor(ms, n, cfg.normalize)))
+            l_ssim = pk.ssim_map_grads(filt, arr["mu_y"], arr["mu_y2"], arr["sigma_y2"], plane(ms), inv_den_s, stack)
+            pk.window_filter_adjoint(stack, arr["k"], H, W, filt)
+            pk.ssim_chain(filt, xs, arr["ssim_gt"], x, cfg.lam, cfg.bitdepth == 16, 1.0 / SSIM_GAMMA, TONEMAP_EPS,
+                          gx)
+            go *= dt.type(1.0 - cfg.lam)
+            photo = cfg.lam * l_ssim + (1.0 - cfg.lam) * l_photo
+        g_render = np.empty(n, dt)
+        g_a, g_b = np.empty(3), np.empty(3)
+        pk.exposure_grads(R, ea, b3, cfg.clamp_render, gx, g_render, g_a, g_b)
+        ctx.grads = (torch.from_numpy(g_render).reshape(C, H, W), _channel_grad(g_a, a, dtype),
+                     _channel_grad(g_b, b, dtype),
+                     None if opacity is None else torch.from_numpy(go).reshape(opacity.shape))
+        out = [torch.tensor(v, dtype=dtype) for v in (photo, l_photo, l_ssim)]
+        ctx.mark_non_differentiable(out[1], out[2])
+        return tuple(out)
+
+    @staticmethod
+    def backward(ctx, g, _g_photo, _g_ssim):
+        g_render, g_a, g_b, g_o = ctx.grads
+        scaled = [None if t is None else g * t for t in (g_render, g_a, g_b, g_o)]
+        return (*scaled, None, None, None, None)
+
+
+def fused_photometric(x: Tensor, target: PhotometricTarget, *, opacity: Tensor | None = None,
+                      pixel_weights: tuple[Tensor, Tensor | None] | None = None,
+                      ssim_mask: Tensor | None = None) -> tuple[Tensor, Tensor, Tensor | None]:
+    """``(photo, l_photo, l_ssim)`` (``l_ssim`` None with the SSIM term off) of the exposure-corrected render
+    ``x`` against ``target``. ``pixel_weights`` = (bool mask, weight or None for 1) replaces the target's mask
+    and weight together, ``ssim_mask`` its SSIM mask (a per-iteration mask such as SplaTAM's silhouette); None:
+    the target's."""
+    m, w, ms = _masks(x, target, pixel_weights, ssim_mask)
     if target.backward == "analytic":
         photo, l_photo, l_ssim = FusedPhotometric.apply(x, opacity, target, m, w, ms)
     else:
         photo, l_photo, l_ssim = photometric_autograd(x, opacity, target, m, w, ms)
     return photo, l_photo, (l_ssim if target.cfg.ssim_term else None)
+
+
+def warm_up(dtypes=("float32",)) -> None:
+    """Compile (or load from numba's cache) every kernel signature of :class:`PhotometricKernel` for each dtype
+    in ``dtypes``, before a timed loop (``runner.warm_up_kernels``). Loss type, bit depth, clamp, masks and the
+    image size are data, not part of a signature, so one evaluation per dtype covers every run."""
+    for name in dtypes:
+        dtype = {"float32": torch.float32, "float64": torch.float64}[str(name).replace("torch.", "")]
+        g = torch.Generator().manual_seed(0)
+        gt = torch.rand(3, 12, 14, generator=g, dtype=dtype)
+        render = (gt + 0.1 * torch.rand(3, 12, 14, generator=g, dtype=dtype)).requires_grad_()
+        opacity = torch.rand(1, 12, 14, generator=g, dtype=dtype).requires_grad_()
+        mask = torch.rand(1, 12, 14, generator=g) > 0.2
+        cfg = PhotometricConfig(backward="kernel")
+        target = photometric_target(gt, cfg, mask=mask, weight=torch.rand(1, 12, 14, generator=g, dtype=dtype),
+                                    ssim_mask=mask)
+        photo, _, _ = target.photometric_of_render(render, torch.zeros(1, dtype=dtype, requires_grad=True), 0.0,
+                                                   opacity=opacity)
+        photo.backward()

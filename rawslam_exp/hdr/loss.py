@@ -336,6 +336,8 @@ class PhotometricConfig:
     isotropy_weight: float = 10.0
     clamp_render: bool = False
     normalize: str = "all_pixels"
+    #: how ``hdr.fused.photometric_target`` differentiates the cached term by default (``engine.photometric_backward``)
+    backward: str = "kernel"
 
     def __post_init__(self):
         if self.loss not in PHOTOMETRIC_LOSSES:
@@ -429,14 +431,15 @@ def tracking_photometric_loss(
     ``tests/test_fused_loss.py``); ``pixel_weights`` and ``valid``, when given, replace the target's mask and
     weight, and its SSIM mask.
     """
-    x = exposure_corrected_render(render, a, b, cfg.clamp_render)
     if target is not None:
-        loss, l_photo, l_ssim = target.photometric(x, opacity=opacity, pixel_weights=pixel_weights, ssim_mask=valid)
+        loss, l_photo, l_ssim = target.photometric_of_render(render, a, b, opacity=opacity,
+                                                             pixel_weights=pixel_weights, ssim_mask=valid)
         if pixel_weights is None:
             frac, mean_w = target.masked_fraction, target.mean_weight
         else:
             frac, mean_w = pixel_weight_stats(*pixel_weights)
     else:
+        x = exposure_corrected_render(render, a, b, cfg.clamp_render)
         mask, w = pixel_weights if pixel_weights is not None else tracking_pixel_weights(gt, cfg, valid)
         l_photo = PHOTOMETRIC_LOSSES[cfg.loss](x, gt, mask, opacity=opacity, weight=w, normalize=cfg.normalize)
         loss, l_ssim = _with_ssim(l_photo, x, gt, cfg, valid)
@@ -458,15 +461,15 @@ def mapping_photometric_loss(
     ``target``: the fused path (as :func:`tracking_photometric_loss`), built with ``mask = ssim_mask = valid``
     and no weight; ``valid`` is then the target's and must not be passed again.
     """
-    x = exposure_corrected_render(render, a, b, cfg.clamp_render)
     if target is not None:
         if valid is not None:
             raise ValueError("mapping_photometric_loss: with a target, valid is the target's mask (pass one, not both)")
         if target.weight is not None:
             raise ValueError("mapping_photometric_loss: the mapping term has no pixel weight; the target has one")
-        loss, l_photo, l_ssim = target.photometric(x)
+        loss, l_photo, l_ssim = target.photometric_of_render(render, a, b)
         frac = target.masked_fraction
     else:
+        x = exposure_corrected_render(render, a, b, cfg.clamp_render)
         v = _as_mask(valid, x)
         l_photo = PHOTOMETRIC_LOSSES[cfg.loss](x, gt, v, normalize=cfg.normalize)
         loss, l_ssim = _with_ssim(l_photo, x, gt, cfg, valid)

@@ -32,9 +32,11 @@ from rawslam_exp.console import console
 def _warm_numba() -> str:
     """The engine's own warm-up (compile or load the numba kernels once, before the jobs start)."""
     from rawslam_exp.engine.render import fast
+    from rawslam_exp.hdr import fused
 
     start = time.perf_counter()
     fast.warm_up()
+    fused.warm_up()
     return f"numba kernels warmed in {time.perf_counter() - start:.1f} s"
 
 

@@ -1,0 +1,233 @@
+"""numba kernels of the photometric term's value and gradient in one pass (``hdr.fused``, ``backward="kernel"``).
+
+Why by hand: a tracking iteration evaluates the exposure-corrected photometric term (affine → T → residual →
+opacity, mask, weight → normalisation, plus SSIM on the tonemapped render) 50–100 times per frame on a
+14,400-pixel image; as torch ops that is ~60 autograd nodes, each a small pass over the image with its own
+dispatch and allocation, and together they cost more than the rasterizer. No library fuses this term (kornia's
+SSIM is a chain of the same ops). Here the value and every gradient are formed in a few passes and returned to
+autograd as one node (``hdr.fused.PhotometricKernel``).
+
+The definitions stay the readable functions in ``hdr/loss.py`` and ``hdr/tonemap.py``:
+``tests/test_fused_loss.py`` checks this path's value and gradients against them in float64 (masks, both bit
+depths, both loss types, both normalisations, SSIM on and off, clamp on and off).
+
+Arithmetic is in the images' dtype (float32 in runs, as the torch path), sums in float64. Images come flat:
+(C·H·W,) channel-major, planes (H·W,). What makes the loops vectorise (checked in numba's asm): unsigned
+indices (no negative-index wraparound code), ``fastmath`` contraction and reassociation (FMAs, vector
+reductions; no ``nnan``/``ninf``, so comparisons keep their IEEE meaning), ``error_model="numpy"`` (no
+zero-divisor branch), selects instead of branches, and no transcendental in a pixel loop (the SSIM tonemap's
+power is torch's vectorised ``pow``, between the kernels). The SSIM window is ``loss.ssim_map``'s: reflect pad,
+an 11-tap Gaussian along rows, then along columns; both passes and their adjoints are tap-outer, pixel-inner
+row updates, and the nine maps run in parallel.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+# no "arcp": T(x) = x / (1 + x) must round as torch's division does, or a pixel whose render equals its GT
+# (residual exactly 0, |·|'s subgradient 0) gets a residual of one ulp and a full-size gradient
+FM = {"nsz", "contract", "reassoc"}
+
+C1, C2 = 0.01 ** 2, 0.03 ** 2  # SSIM constants, as loss.ssim_map
+SSIM_DEN_EPS = 1e-12           # as loss.ssim_map: num / (den + 1e-12)
+
+
+@njit(inline="always")
+def _reflect(j, n):
+    if j < 0:
+        j = -j
+    if j > n - 1:
+        j = 2 * (n - 1) - j
+    return j
+
+
+@njit(inline="always", fastmath=FM, error_model="numpy")
+def _axpy(a, src, s0, dst, d0, n):
+    """dst[d0 + x] += a·src[s0 + x], x < n (a vector loop)."""
+    for x in range(n):
+        u = np.uint64(x)
+        dst[np.uint64(d0) + u] += a * src[np.uint64(s0) + u]
+
+
+@njit(parallel=True, cache=True, fastmath=FM, error_model="numpy")
+def window_filter(src, k, H, W, out):
+    """out[c] = V(H(src[c])) for each (H, W) map c of the flat stack ``src``: the SSIM window along rows then
+    columns, reflect border, as ``loss.ssim_map``'s two grouped convolutions. ``k`` in the data dtype."""
+    K = k.shape[0]
+    p = K // 2
+    n_maps = src.shape[0] // (H * W)
+    for c in prange(n_maps):
+        base = c * H * W
+        row = np.empty(W + 2 * p, src.dtype)
+        tmp = np.empty(H * W, src.dtype)
+        for i in range(H):
+            r0 = base + i * W
+            for u in range(W + 2 * p):
+                row[u] = src[r0 + _reflect(u - p, W)]
+            for x in range(W):
+                tmp[i * W + x] = 0.0
+            for t in range(K):
+                _axpy(k[t], row, t, tmp, i * W, W)
+        for i in range(H):
+            o0 = base + i * W
+            for x in range(W):
+                out[o0 + x] = 0.0
+            for t in range(K):
+                _axpy(k[t], tmp, _reflect(i + t - p, H) * W, out, o0, W)
+
+
+@njit(parallel=True, cache=True, fastmath=FM, error_model="numpy")
+def window_filter_adjoint(g, k, H, W, out):
+    """The transpose of :func:`window_filter` as a linear map, applied to each map of the flat stack ``g``."""
+    K = k.shape[0]
+    p = K // 2
+    n_maps = g.shape[0] // (H * W)
+    for c in prange(n_maps):
+        base = c * H * W
+        tmp = np.zeros(H * W, g.dtype)
+        for i in range(H):            # Vᵀ: scatter row i into the rows its window read
+            for t in range(K):
+                _axpy(k[t], g, base + i * W, tmp, _reflect(i + t - p, H) * W, W)
+        row = np.empty(W + 2 * p, g.dtype)
+        for i in range(H):            # Hᵀ: scatter into the padded row, then fold the reflect border back
+            for u in range(W + 2 * p):
+                row[u] = 0.0
+            for t in range(K):
+                _axpy(k[t], tmp, i * W, row, t, W)
+            o0 = base + i * W
+            for x in range(W):
+                out[o0 + x] = row[p + x]
+            for u in range(p):        # padded u < p read column p − u; padded W + 2p − 1 − u read W − 1 − p + u
+                out[o0 + p - u] += row[u]
+                out[o0 + W - 1 - p + u] += row[W + 2 * p - 1 - u]
+
+
+@njit(cache=True, fastmath=FM, error_model="numpy")
+def photometric_pixels(render, ea, b, opac, t_gt, mw, inv_den, reinhard, clamp, x_out, gx_out, go_out):
+    """The L1 / L1-Reinhard part. x = ea·render + b (per channel), clamped to [0, 1] with ``clamp``;
+    r = o·(w·m)·|T(x) − T_gt| (``mw`` = w·m per pixel). Writes x, gx = ∂(Σ r / den)/∂x (x after the clamp:
+    :func:`exposure_grads` applies the clamp's gradient) and go = ∂(Σ r / den)/∂o. Returns Σ r / den."""
+    P = opac.shape[0]
+    C = render.shape[0] // P
+    one = render.dtype.type(1.0)
+    zero = render.dtype.type(0.0)
+    total = 0.0
+    for q in range(P):
+        go_out[np.uint64(q)] = zero
+    for c in range(C):
+        ec, bc = ea[c], b[c]
+        acc = 0.0
+        for q in range(P):
+            u = np.uint64(q)
+            j = np.uint64(c * P) + u
+            xv = ec * render[j] + bc
+            if clamp:
+                xv = min(max(xv, zero), one)
+            x_out[j] = xv
+            tx = xv / (one + xv) if reinhard else xv
+            dt = one / ((one + xv) * (one + xv)) if reinhard else one
+            d = tx - t_gt[j]
+            ad = abs(d)
+            wm = mw[u] * inv_den
+            acc += ad * (opac[u] * wm)
+            sg = one if d > zero else (-one if d < zero else zero)
+            gx_out[j] = sg * (opac[u] * wm) * dt
+            go_out[u] += ad * wm
+        total += acc
+    return total
+
+
+@njit(cache=True, fastmath=FM, error_model="numpy")
+def ssim_moments(xs, ys, stack):
+    """stack = [xs, xs², xs·ys] (three flat (C·H·W,) blocks): the maps the SSIM window filters."""
+    n = xs.shape[0]
+    for q in range(n):
+        u = np.uint64(q)
+        v = xs[u]
+        stack[u] = v
+        stack[np.uint64(n) + u] = v * v
+        stack[np.uint64(2 * n) + u] = v * ys[u]
+
+
+@njit(cache=True, fastmath=FM, error_model="numpy")
+def ssim_map_grads(filt, mu_y, mu_y2, sigma_y2, ms, inv_den_s, gstack):
+    """From the filtered maps (mx, mxx, mxy blocks of ``filt``): Σ ms·clamp((1 − S)/2, 0, 1) / den_s, and into
+    ``gstack`` its gradient with respect to mx, mxx and mxy (before the window's adjoint)."""
+    n = mu_y.shape[0]
+    P = ms.shape[0]
+    C = n // P
+    dt = mu_y.dtype.type
+    zero, one, two, half_, c1, c2, eps = dt(0.0), dt(1.0), dt(2.0), dt(0.5), dt(C1), dt(C2), dt(SSIM_DEN_EPS)
+    total = 0.0
+    for c in range(C):
+        acc = 0.0
+        for q in range(P):
+            p_ = np.uint64(q)
+            u = np.uint64(c * P) + p_
+            mx = filt[u]
+            mxx = filt[np.uint64(n) + u]
+            mxy = filt[np.uint64(2 * n) + u]
+            my = mu_y[u]
+            mx2 = mx * mx
+            mxmy = mx * my
+            a1 = two * mxmy + c1
+            a2 = two * (mxy - mxmy) + c2
+            b1 = mx2 + mu_y2[u] + c1
+            b2 = (mxx - mx2) + sigma_y2[u] + c2
+            dd = b1 * b2 + eps
+            s = (a1 * a2) / dd
+            half = (one - s) / two
+            inside = half >= zero and half <= one
+            acc += min(max(half, zero), one) * ms[p_]
+            gs = (-half_ * ms[p_] * inv_den_s / dd) if inside else zero
+            gstack[u] = gs * (two * my * (a2 - a1) - two * mx * s * (b2 - b1))
+            gstack[np.uint64(n) + u] = gs * (-s * b1)
+            gstack[np.uint64(2 * n) + u] = gs * (two * a1)
+        total += acc
+    return total * inv_den_s
+
+
+@njit(cache=True, fastmath=FM, error_model="numpy")
+def ssim_chain(back, xs, ys, x, lam, bit16, inv_gamma, eps, gx):
+    """gx ← (1 − λ)·gx + λ·∂L_SSIM/∂x: the adjoint-filtered gradients (``back``) through xs², xs·ys and the
+    tonemap (16-bit: d/dx (x + ε)^(1/γ) = xs / (γ·(x + ε))), zero where x was clipped (torch.clamp passes the
+    gradient at the bounds themselves)."""
+    n = xs.shape[0]
+    dt = xs.dtype.type
+    zero, one, two = dt(0.0), dt(1.0), dt(2.0)
+    lam_, ig, ep = dt(lam), dt(inv_gamma), dt(eps)
+    for q in range(n):
+        u = np.uint64(q)
+        v = xs[u]
+        g = back[u] + two * v * back[np.uint64(n) + u] + ys[u] * back[np.uint64(2 * n) + u]
+        xv = x[u]
+        if bit16:
+            g = g * (v * ig / (xv + ep))
+        g = g if (xv >= zero and xv <= one) else zero
+        gx[u] = (one - lam_) * gx[u] + lam_ * g
+
+
+@njit(cache=True, fastmath=FM, error_model="numpy")
+def exposure_grads(render, ea, b, clamp, gx, g_render, g_a, g_b):
+    """Through x = ea·render + b (and the clamp to [0, 1] with ``clamp``, whose gradient torch.clamp passes at
+    the bounds themselves): g_render = gx·ea; per channel g_a = Σ gx·ea·render, g_b = Σ gx."""
+    n = render.shape[0]
+    C = ea.shape[0]
+    P = n // C
+    zero, one = render.dtype.type(0.0), render.dtype.type(1.0)
+    for c in range(C):
+        ec, bc = ea[c], b[c]
+        sa = 0.0
+        sb = 0.0
+        for q in range(P):
+            j = np.uint64(c * P + q)
+            g = gx[j]
+            if clamp:
+                xv = ec * render[j] + bc
+                g = g if (xv >= zero and xv <= one) else zero
+            g_render[j] = g * ec
+            sa += g * ec * render[j]
+            sb += g
+        g_a[c] = sa
+        g_b[c] = sb
