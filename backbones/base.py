@@ -58,7 +58,7 @@ def photometric_config(cfg) -> PhotometricConfig:
         scharr_floor=float(cfg.weighting.floor), tracking_alpha=float(bb.tracking.alpha),
         mapping_alpha=float(bb.mapping.alpha), isotropy_weight=float(bb.mapping.isotropy_weight),
         clamp_render=bool(cfg.loss.clamp_render), normalize=choice_str(cfg.loss.normalize),
-        backward=str(cfg.engine.photometric_backward))
+        backward=choice_str(cfg.engine.photometric_backward))
 
 
 def color_param_kwargs(cfg) -> dict:

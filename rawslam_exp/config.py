@@ -52,6 +52,13 @@ class Rasterizer(str, Enum):
     reference = "reference"
 
 
+class PhotometricBackward(str, Enum):
+    """``engine.photometric_backward``: how the cached photometric term is differentiated (``hdr.fused``)."""
+    kernel = "kernel"
+    analytic = "analytic"
+    autograd = "autograd"
+
+
 class Device(str, Enum):
     cpu = "cpu"
     cuda = "cuda"
@@ -164,7 +171,7 @@ class EngineConfig:
     # How the photometric term against a frame's cached GT half is differentiated (rawslam_exp.hdr.fused):
     # kernel (numba, value and gradients in one pass), analytic (one torch node), autograd (the readable ops).
     # Same term; the three differ in float rounding only (tests/test_fused_loss.py).
-    photometric_backward: str = "kernel"
+    photometric_backward: PhotometricBackward = PhotometricBackward.kernel
 
 
 @dataclass

@@ -74,7 +74,7 @@ def warm_up_kernels(cfg: DictConfig) -> None:
     if choice_str(cfg.engine.device) != "cpu":
         return
     dtypes = (choice_str(cfg.engine.dtype),)
-    if str(cfg.engine.photometric_backward) == "kernel":
+    if choice_str(cfg.engine.photometric_backward) == "kernel":
         from rawslam_exp.hdr import fused
 
         fused.warm_up(dtypes=dtypes)

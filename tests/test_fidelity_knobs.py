@@ -123,3 +123,18 @@ def test_knobs_are_recorded_params(smoke_scene):
     assert params["cfg.loss.normalize"] == "kept_pixels" and params["cfg.loss.clamp_render"] == "true"
     assert params["cfg.bitdepth.radiance_matched_masks"] == "false" and params["cfg.param.mlp.residual"] == "false"
     assert params["cfg.param.feature_lr"] == "0.0025" and params["cfg.engine.max_keyframe_gap"] == "4"
+
+
+def test_photometric_backward_is_how_not_what(smoke_scene):
+    """``engine.photometric_backward``: the three ways of differentiating the cached photometric term track the
+    same smoke run to float rounding (well under a millimetre), and a misspelt value stops at compose time."""
+    trajectories = {}
+    for backward in ("kernel", "analytic", "autograd"):
+        bb, rows = _run([f"engine.photometric_backward={backward}"], smoke_scene)
+        assert bb.pcfg.backward == backward
+        assert next(iter(bb.views.values())).targets, "the cached target path is what runs"
+        trajectories[backward] = _trajectory(bb)
+    for backward in ("kernel", "analytic"):
+        assert np.abs(trajectories[backward] - trajectories["autograd"]).max() < 1e-3
+    with pytest.raises(Exception, match="photometric_backward"):
+        compose(SMOKE + ["engine.photometric_backward=numba"])

@@ -15,8 +15,8 @@ Arithmetic is in the images' dtype (float32 in runs, as the torch path), sums in
 (C·H·W,) channel-major, planes (H·W,). What makes the loops vectorise (checked in numba's asm): unsigned
 indices (no negative-index wraparound code), ``fastmath`` contraction and reassociation (FMAs, vector
 reductions; no ``nnan``/``ninf``, so comparisons keep their IEEE meaning), ``error_model="numpy"`` (no
-zero-divisor branch), selects instead of branches, and no transcendental in a pixel loop (the SSIM tonemap's
-power is torch's vectorised ``pow``, between the kernels). The SSIM window is ``loss.ssim_map``'s: reflect pad,
+zero-divisor branch), selects instead of branches, and no transcendental in a pixel loop (the 16-bit SSIM
+tonemap's power is torch's vectorised ``pow``, in place between the kernels). The SSIM window is ``loss.ssim_map``'s: reflect pad,
 an 11-tap Gaussian along rows, then along columns; both passes and their adjoints are tap-outer, pixel-inner
 row updates, and the nine maps run in parallel.
 """
@@ -104,10 +104,11 @@ def window_filter_adjoint(g, k, H, W, out):
 
 
 @njit(cache=True, fastmath=FM, error_model="numpy")
-def photometric_pixels(render, ea, b, opac, t_gt, mw, inv_den, reinhard, clamp, x_out, gx_out, go_out):
+def photometric_pixels(render, ea, b, opac, t_gt, mw, inv_den, reinhard, clamp, x_out, xc_out, gx_out, go_out):
     """The L1 / L1-Reinhard part. x = ea·render + b (per channel), clamped to [0, 1] with ``clamp``;
-    r = o·(w·m)·|T(x) − T_gt| (``mw`` = w·m per pixel). Writes x, gx = ∂(Σ r / den)/∂x (x after the clamp:
-    :func:`exposure_grads` applies the clamp's gradient) and go = ∂(Σ r / den)/∂o. Returns Σ r / den."""
+    r = o·(w·m)·|T(x) − T_gt| (``mw`` = w·m per pixel). Writes x, xc = clamp(x, 0, 1) (what the SSIM tonemap
+    starts from), gx = ∂(Σ r / den)/∂x (x after the clamp: :func:`exposure_grads` applies the clamp's gradient)
+    and go = ∂(Σ r / den)/∂o. Returns Σ r / den."""
     P = opac.shape[0]
     C = render.shape[0] // P
     one = render.dtype.type(1.0)
@@ -125,6 +126,7 @@ def photometric_pixels(render, ea, b, opac, t_gt, mw, inv_den, reinhard, clamp, 
             if clamp:
                 xv = min(max(xv, zero), one)
             x_out[j] = xv
+            xc_out[j] = min(max(xv, zero), one)
             tx = xv / (one + xv) if reinhard else xv
             dt = one / ((one + xv) * (one + xv)) if reinhard else one
             d = tx - t_gt[j]

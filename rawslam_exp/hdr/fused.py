@@ -339,6 +339,13 @@ def _masks(x: Tensor, target: PhotometricTarget, pixel_weights, ssim_mask):
     return m, w, ms
 
 
+def _mask_times_weight(m_plane: np.ndarray, w_plane: np.ndarray, m, w) -> np.ndarray:
+    """m·w per pixel (flat), with None as 1 (then the plane is the shared ones)."""
+    if m is None or w is None:
+        return w_plane if m is None else m_plane
+    return m_plane * w_plane
+
+
 def _channels(v, np_dtype) -> np.ndarray:
     """An exposure parameter (float, (), (1,) or (3,)) as a (3,) array in the data dtype."""
     t = torch.as_tensor(v.detach() if isinstance(v, Tensor) else v, dtype=torch.float64).reshape(-1)
@@ -380,17 +387,22 @@ class PhotometricKernel(torch.autograd.Function):
         def plane(t):
             return arr["ones"] if t is None else t.detach().reshape(-1).contiguous().numpy()
 
-        mw = plane(m) if w is None else (plane(m) * plane(w) if m is not None else plane(w))
-        x, gx = np.empty(n, dt), np.empty(n, dt)
+        if m is target.mask and w is target.weight:
+            mw = arr.get("mw")
+            if mw is None:
+                mw = arr["mw"] = _mask_times_weight(plane(m), plane(w), m, w)
+        else:
+            mw = _mask_times_weight(plane(m), plane(w), m, w)
+        x, xs, gx = np.empty(n, dt), np.empty(n, dt), np.empty(n, dt)
         go = np.empty(H * W, dt)
         l_photo = pk.photometric_pixels(R, ea, b3, plane(opacity), arr["t_gt"], mw,
                                         dt.type(1.0 / float(_divisor(m, n, cfg.normalize))), cfg.loss == "reinhard",
-                                        cfg.clamp_render, x, gx, go)
+                                        cfg.clamp_render, x, xs, gx, go)
         l_ssim = 0.0
         photo = l_photo
         if cfg.ssim_term:
-            xt = torch.from_numpy(x)
-            xs = tonemap_for_ssim(xt, cfg.bitdepth).numpy()  # torch's vectorised pow
+            if cfg.bitdepth == 16:  # tonemap_for_ssim from the clamped x: (clamp(x, 0, 1) + ε)^(1/γ), torch's pow
+                torch.from_numpy(xs).add_(TONEMAP_EPS).pow_(1.0 / SSIM_GAMMA)
             stack = np.empty(3 * n, dt)
             pk.ssim_moments(xs, arr["ssim_gt"], stack)
             filt = np.empty_like(stack)
