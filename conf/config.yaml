@@ -22,7 +22,7 @@ hydra:
   job:
     chdir: false  # relative paths and sqlite:///mlflow.db resolve against the launch directory
   run:
-    dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}
+    dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S-%f}  # to the microsecond: two runs launched in one second must not share a dir
   sweep:
-    dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
+    dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S-%f}
     subdir: ${hydra.job.num}

@@ -253,7 +253,7 @@ def run_job(cfg: DictConfig, *, job_dir: str | Path | None = None, progress: boo
     from rawslam_exp.records.hashing import code_version, config_hash
     from rawslam_exp.records.mlflow_client import RecordError, get_or_create_experiment, normalize_uri
     from rawslam_exp.records.parent_runs import get_or_create_parent, update_parent
-    from rawslam_exp.records.rundir import read_json, read_status, utc_now, write_json, write_status
+    from rawslam_exp.records.rundir import claim_seed_dir, read_json, read_status, utc_now, write_json, write_status
     from rawslam_exp.records.seed_log import find_finished_seed, log_seed_dir
     from rawslam_exp.runner import open_configured_scene
 
@@ -312,7 +312,7 @@ def run_job(cfg: DictConfig, *, job_dir: str | Path | None = None, progress: boo
                 summary.append({"seed": seed, "status": "skipped", "run_id": done_id,
                                 "reason": f"{done_status} earlier"})
                 continue
-        sd.mkdir(parents=True, exist_ok=True)
+        claim_seed_dir(sd, config_hash=chash)  # before any write: two runs sharing a run dir must not mix
         write_json(sd, "params.json", {**params, "seed": str(seed)})
         write_status(sd, status="running", seed=seed, config_hash=chash, experiment=experiment, mlflow_uri=uri,
                      parent_key=chash, started=utc_now())

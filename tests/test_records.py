@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import json
 import multiprocessing
+import os
+import re
 import shutil
 import socket
 import subprocess
@@ -492,3 +494,43 @@ def test_killed_seed_is_recorded_failed_and_rerun_on_resume(tmp_path, store):
     assert find_finished_seed(store, "rawslam-test", "a1b2c3d4e5f6", 1, retries=0) == rerun_id
     with pytest.raises(ValueError, match="mlflow_status"):
         log_seed_dir(ok, mlflow_status="DONE", retries=0)
+
+
+def test_claim_seed_dir_keeps_two_runs_apart(tmp_path):
+    """Two single runs launched in the same second used to share ``outputs/<date>/<time>/seed_0`` and log one's
+    results under the other's MLflow run: the claim lets one in and names the directory to the other."""
+    sd = tmp_path / "seed_0"
+    rundir.claim_seed_dir(sd, config_hash="aaa")
+    rundir.claim_seed_dir(sd, config_hash="aaa")                       # the same process again: fine
+    with pytest.raises(rundir.SeedDirInUse, match="another configuration.*hydra.run.dir"):
+        rundir.claim_seed_dir(sd, config_hash="bbb")
+    sleeper = subprocess.Popen(["sleep", "30"])
+    try:
+        with pytest.raises(rundir.SeedDirInUse, match=f"{sd}.*in use by process"):
+            rundir.claim_seed_dir(sd, config_hash="aaa", pid=sleeper.pid)   # a live other process, same config
+    finally:
+        sleeper.kill()
+        sleeper.wait()
+    # a rerun of the same configuration after its process is gone takes the dir over
+    gone = subprocess.Popen(["true"])
+    gone.wait()
+    other = tmp_path / "seed_1"
+    rundir.claim_seed_dir(other, config_hash="aaa", pid=gone.pid)
+    rundir.claim_seed_dir(other, config_hash="aaa")
+    assert json.loads((other / rundir.CLAIM_FILE).read_text()) == {"pid": os.getpid(), "config_hash": "aaa"}
+    with pytest.raises(rundir.SeedDirInUse, match="another configuration"):  # not so for another configuration
+        rundir.claim_seed_dir(other, config_hash="bbb", pid=gone.pid)
+
+
+def test_default_run_dirs_resolve_to_the_microsecond():
+    """Hydra's ``now`` resolver on the configured run and sweep dirs gives microseconds, so two launches in one
+    second get different dirs."""
+    import yaml
+    from hydra.core.utils import setup_globals
+    from omegaconf import OmegaConf
+
+    setup_globals()  # registers ${now:...}
+    conf = yaml.safe_load((Path(__file__).resolve().parents[1] / "conf" / "config.yaml").read_text())["hydra"]
+    for key in ("run", "sweep"):
+        resolved = OmegaConf.create({"d": conf[key]["dir"]}).d
+        assert re.fullmatch(r"(outputs|multirun)/\d{4}-\d{2}-\d{2}/\d{2}-\d{2}-\d{2}-\d{6}", resolved), resolved

@@ -103,6 +103,64 @@ def read_json(run_dir: str | Path, name: str, default: Any = ...) -> Any:
         raise ValueError(f"{path}: not valid JSON ({exc})") from exc
 
 
+CLAIM_FILE = "claim.json"
+
+
+class SeedDirInUse(RuntimeError):
+    """A seed directory already belongs to another run (another process, or another configuration)."""
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def claim_seed_dir(seed_dir: str | Path, *, config_hash: str, pid: int | None = None) -> None:
+    """Make ``seed_dir`` this run's before anything is written into it, or raise :class:`SeedDirInUse`.
+
+    Why: two single runs launched in the same second get the same Hydra run dir (``outputs/<date>/<time>``), and
+    two processes writing one seed dir mix their files and log one run's results under the other's MLflow run.
+    ``claim.json`` (pid, config hash) is created with ``O_EXCL``, so of two racing processes exactly one wins. A
+    claim left by a process that is gone and ran the same configuration is taken over (a rerun in a fixed
+    ``hydra.run.dir``); a live other process or another configuration is an error naming the directory.
+    """
+    seed_dir = Path(seed_dir)
+    seed_dir.mkdir(parents=True, exist_ok=True)
+    path = seed_dir / CLAIM_FILE
+    pid = os.getpid() if pid is None else int(pid)
+    mine = json.dumps({"pid": pid, "config_hash": config_hash})
+    for _ in range(2):
+        try:
+            fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+        except FileExistsError:
+            try:
+                held = json.loads(path.read_text() or "{}")
+            except (OSError, json.JSONDecodeError):
+                held = {}
+            other_pid, other_hash = held.get("pid"), held.get("config_hash")
+            if other_pid == pid and other_hash == config_hash:
+                return
+            if other_hash != config_hash:
+                raise SeedDirInUse(
+                    f"{seed_dir}: holds a run of another configuration (config_hash {other_hash}, pid {other_pid}); "
+                    f"two runs share this run dir — give this one its own hydra.run.dir") from None
+            if isinstance(other_pid, int) and _alive(other_pid):
+                raise SeedDirInUse(
+                    f"{seed_dir}: in use by process {other_pid} (same configuration); two runs share this run "
+                    f"dir — give this one its own hydra.run.dir") from None
+            path.unlink(missing_ok=True)  # the same configuration's earlier process is gone: take it over
+            continue
+        with os.fdopen(fd, "w") as fh:
+            fh.write(mine)
+        return
+    raise SeedDirInUse(f"{seed_dir}: could not claim {CLAIM_FILE} (another process keeps taking it)")
+
+
 def write_status(run_dir: str | Path, **fields: Any) -> dict:
     """Update ``status.json`` with ``fields`` (merged into the current file, defaults filled) atomically.
 
