@@ -180,20 +180,26 @@ def test_bad_shapes_name_the_problem():
         mapping_photometric_loss(gt[:, :-1], gt, cfg=cfg, a=0.0, b=0.0, target=target)
 
 
+def _float32_pair(cfg: PhotometricConfig, backward: str, seed: int):
+    """(readable, cached-target) ``_grads`` of the tracking loss on a float32 scene, the target with ``backward``."""
+    gt, render, opacity, valid, depth_gt, depth = (t.float() if t.is_floating_point() else t for t in _scene(seed))
+    mask, w = tracking_pixel_weights(gt, cfg)
+    target = photometric_target(gt, cfg, mask=mask, weight=w, backward=backward)
+    readable = _grads(lambda r, o, d, a, b: tracking_loss(r, d, gt, depth_gt, cfg=cfg, a=a, b=b, opacity=o,
+                                                          pixel_weights=(mask, w)), render, opacity, depth)
+    fused = _grads(lambda r, o, d, a, b: tracking_loss(r, d, gt, depth_gt, cfg=cfg, a=a, b=b, opacity=o,
+                                                       target=target), render, opacity, depth)
+    return readable, fused
+
+
 @pytest.mark.parametrize("loss,bits,ssim,normalize,clamp", CASES[::3])
 def test_autograd_backward_is_bit_identical_in_float32(loss, bits, ssim, normalize, clamp):
     """``engine.photometric_backward=autograd``: the readable operations in the readable order, so float32 runs
     (the default dtype) track exactly as the readable path — the kernel and analytic backwards differ in the last
     bits, which the tracking loop's convergence test (``|tau| < 1e-4``) can turn into a different iteration
     count."""
-    cfg = PhotometricConfig(loss=loss, bitdepth=bits, ssim_term=ssim, normalize=normalize, clamp_render=clamp)
-    gt, render, opacity, valid, depth_gt, depth = (t.float() if t.is_floating_point() else t for t in _scene(2))
-    mask, w = tracking_pixel_weights(gt, cfg)
-    target = photometric_target(gt, cfg, mask=mask, weight=w, backward="autograd")
-    readable = _grads(lambda r, o, d, a, b: tracking_loss(r, d, gt, depth_gt, cfg=cfg, a=a, b=b, opacity=o,
-                                                          pixel_weights=(mask, w)), render, opacity, depth)
-    fused = _grads(lambda r, o, d, a, b: tracking_loss(r, d, gt, depth_gt, cfg=cfg, a=a, b=b, opacity=o,
-                                                       target=target), render, opacity, depth)
+    readable, fused = _float32_pair(PhotometricConfig(loss=loss, bitdepth=bits, ssim_term=ssim, normalize=normalize,
+                                                      clamp_render=clamp), "autograd", seed=2)
     assert torch.equal(readable[0], fused[0]) and readable[1] == fused[1]
     for a, b in zip(readable[2], fused[2]):
         assert torch.equal(a, b)
@@ -203,14 +209,8 @@ def test_autograd_backward_is_bit_identical_in_float32(loss, bits, ssim, normali
 def test_kernel_backward_in_float32_is_close(loss, bits, ssim, normalize, clamp):
     """The default ``kernel`` backward in float32 (the runs' dtype): its arithmetic is float32 as the readable
     path's, in another order, so value and gradients agree to float32 rounding, not bit for bit."""
-    cfg = PhotometricConfig(loss=loss, bitdepth=bits, ssim_term=ssim, normalize=normalize, clamp_render=clamp)
-    gt, render, opacity, valid, depth_gt, depth = (t.float() if t.is_floating_point() else t for t in _scene(4))
-    mask, w = tracking_pixel_weights(gt, cfg)
-    target = photometric_target(gt, cfg, mask=mask, weight=w, backward="kernel")
-    readable = _grads(lambda r, o, d, a, b: tracking_loss(r, d, gt, depth_gt, cfg=cfg, a=a, b=b, opacity=o,
-                                                          pixel_weights=(mask, w)), render, opacity, depth)
-    fused = _grads(lambda r, o, d, a, b: tracking_loss(r, d, gt, depth_gt, cfg=cfg, a=a, b=b, opacity=o,
-                                                       target=target), render, opacity, depth)
+    readable, fused = _float32_pair(PhotometricConfig(loss=loss, bitdepth=bits, ssim_term=ssim, normalize=normalize,
+                                                      clamp_render=clamp), "kernel", seed=4)
     assert fused[0].dtype == torch.float32
     assert float(fused[0]) == pytest.approx(float(readable[0]), rel=1e-5)
     for name, a, b in zip(("render", "opacity", "depth", "a", "b"), readable[2], fused[2]):
