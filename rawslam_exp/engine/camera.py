@@ -143,7 +143,8 @@ class _SE3ExpAnalytic(torch.autograd.Function):
 
     @staticmethod
     def forward(ctx, tau: torch.Tensor) -> torch.Tensor:
-        T, ctx.jac = _se3_exp_f64(tau.detach().to("cpu", torch.float64).numpy(), jacobian=True)
+        # no Jacobian when nothing will differentiate it (folding an increment into a pose, under no_grad)
+        T, ctx.jac = _se3_exp_f64(tau.detach().to("cpu", torch.float64).numpy(), jacobian=ctx.needs_input_grad[0])
         return torch.from_numpy(T.copy()).to(device=tau.device, dtype=tau.dtype)
 
     @staticmethod
