@@ -10,6 +10,7 @@ defaults:
   - scene: synthetic/standard
   - method: ours_hdr
   - debug: null
+  - override hydra/launcher: rawslam_joblib  # -m: jobs in parallel, threads split between them (bench sweep)
   - _self_
 
 hydra:

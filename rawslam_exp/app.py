@@ -11,9 +11,11 @@ import hashlib
 import json
 import logging
 import multiprocessing as mp
+import os
 import signal
 import time
 import uuid
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -65,6 +67,8 @@ def validate_config(cfg: DictConfig) -> None:
         raise ValueError("seeds: expected at least one seed, got an empty list")
     if cfg.scene.stride < 1:
         raise ValueError(f"scene.stride: expected >= 1, got {cfg.scene.stride}")
+    if cfg.get("seed_workers") is not None and int(cfg.seed_workers) < 1:
+        raise ValueError(f"seed_workers: expected >= 1 or null (one per thread), got {cfg.seed_workers}")
     from backbones import REGISTRY
 
     if str(cfg.backbone.name) not in REGISTRY:
@@ -147,7 +151,7 @@ def synth_knobs(cfg: DictConfig) -> str:
 
 #: composed-config keys not recorded under ``cfg.``: the seed list (each run has its ``seed``), where the
 #: record goes, and whether to resume (how it ran, not what)
-UNRECORDED_KEYS = ("seeds", "mlflow", "resume")
+UNRECORDED_KEYS = ("seeds", "mlflow", "resume", "seed_workers")
 
 
 def contract_params(cfg: DictConfig, *, config_hash: str, scene) -> dict[str, str]:
@@ -248,6 +252,107 @@ def _exit_reason(exitcode: int | None) -> str:
     return f"seed process exited with code {exitcode}"
 
 
+#: the environment variables that fix a process's torch / numba / BLAS threads (read when the libraries start)
+THREAD_VARS = ("RAWSLAM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
+#: how often the parent redraws the progress of seeds running side by side
+POLL_S = 1.0
+
+
+def thread_budget() -> int:
+    """Threads this job may use: ``RAWSLAM_THREADS`` when a launcher set it (its share of the machine), else
+    every usable core (joblib's count: cgroup and affinity limits included)."""
+    env = os.environ.get("RAWSLAM_THREADS")
+    if env:
+        return max(1, int(env))
+    from joblib import cpu_count
+
+    return max(1, int(cpu_count()))
+
+
+def seed_workers_for(cfg: DictConfig, n_seeds: int, budget: int) -> int:
+    """Seeds of one job that run at once (``seed_workers``; null: one per thread of the budget, on CPU only).
+
+    One thread per seed with the seeds side by side keeps both cores of a 2-core machine busy, where one run
+    at two threads keeps about 1.25 busy (its Python between the kernels is single-threaded). On CUDA the
+    seeds would share one GPU, so the default stays one at a time there."""
+    n = cfg.get("seed_workers")
+    if n is None:
+        n = 1 if choice_str(cfg.engine.device).startswith("cuda") else budget
+    return max(1, min(int(n), n_seeds))
+
+
+def seed_thread_plan(n_seeds: int, workers: int, budget: int) -> list[int]:
+    """Threads of each seed, in launch order: the ``n mod workers`` seeds that cannot fill a round of
+    ``workers`` first, sharing the whole budget, then the rest ``workers`` at a time at ``budget // workers``.
+
+    3 seeds on 2 threads: seed 0 alone at 2 threads, then seeds 1 and 2 side by side at 1 each, rather than a
+    last seed alone at 1 thread with a core idle. Fixed by the seed's position, never by timing, so a seed's
+    thread count (recorded in its ``env.txt``) is the same whenever the job is rerun."""
+    workers = max(1, min(workers, n_seeds))
+    rest = n_seeds % workers
+    first = [max(1, budget // rest)] * rest if rest else []
+    return first + [max(1, budget // workers)] * (n_seeds - rest)
+
+
+@contextmanager
+def thread_env(threads: int | None):
+    """``THREAD_VARS`` (and a passive OpenMP wait) set to ``threads`` around a child's start; None: unchanged."""
+    if threads is None:
+        yield
+        return
+    keys = (*THREAD_VARS, "OMP_WAIT_POLICY")
+    saved = {k: os.environ.get(k) for k in keys}
+    os.environ.update({k: str(threads) for k in THREAD_VARS}, OMP_WAIT_POLICY="PASSIVE")
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def _run_seeds_in_parallel(pending, workers: int, budget: int, start, finish, progress: bool) -> None:
+    """Run ``pending`` (seed, dir) pairs ``workers`` at a time, each child with its share of the thread budget.
+
+    The children write their frame count to ``<seed dir>/progress.json`` instead of drawing a bar (two live
+    bars from two processes garble one terminal); this process draws one bar per running seed from those
+    files. Each seed is finished (status, tags, MLflow) as soon as its process ends."""
+    from multiprocessing.connection import wait
+
+    from rich.progress import TextColumn
+
+    from rawslam_exp.console import progress_bar
+    from rawslam_exp.records.rundir import PROGRESS_FILE, read_json
+
+    queue = list(zip(pending, seed_thread_plan(len(pending), workers, budget)))
+    running: dict[int, tuple] = {}  # seed -> (process, dir, progress task, threads)
+    limit = max(budget, workers)  # an explicit seed_workers above the budget still runs that many
+    bar = progress_bar(TextColumn("{task.fields[info]}"), enabled=progress)
+    _say(f"{len(queue)} seeds, up to {workers} at a time, threads {[t for _, t in queue]} ({budget} in all)")
+    with bar:
+        while queue or running:
+            while queue and len(running) < workers and (
+                    not running or sum(r[3] for r in running.values()) + queue[0][1] <= limit):
+                (seed, sd), threads = queue.pop(0)
+                proc = start(seed, sd, threads, "file")
+                task = bar.add_task(f"seed {seed}", total=None, info=f"{threads} thread(s)")
+                running[seed] = (proc, sd, task, threads)
+            ended = wait([r[0].sentinel for r in running.values()], timeout=POLL_S)
+            for seed, (proc, sd, task, _) in list(running.items()):
+                state = read_json(sd, PROGRESS_FILE, {})
+                if state:
+                    bar.update(task, total=state.get("total"), completed=state.get("done", 0),
+                               info=state.get("info", ""))
+                if proc.sentinel in ended:
+                    proc.join()
+                    (sd / PROGRESS_FILE).unlink(missing_ok=True)
+                    bar.update(task, visible=False)
+                    del running[seed]
+                    finish(seed, sd, proc)
+
+
 def run_job(cfg: DictConfig, *, job_dir: str | Path | None = None, progress: bool = True) -> list[dict]:
     """Run every seed of one configuration; returns one summary dict per seed."""
     from rawslam_exp.records.hashing import code_version, config_hash
@@ -297,7 +402,8 @@ def run_job(cfg: DictConfig, *, job_dir: str | Path | None = None, progress: boo
     if mp.get_start_method(allow_none=True) not in (None, *mp.get_all_start_methods()):
         mp.set_start_method("spawn", force=True)  # a joblib (loky) worker's "loky" is unknown to a spawned child
     ctx = mp.get_context("spawn")  # a fresh interpreter per seed: no forked OpenMP/numba state
-    summary = []
+    rows: dict[int, dict] = {}
+    pending: list[tuple[int, Path]] = []
     for seed in [int(s) for s in cfg.seeds]:
         sd = job_dir / f"seed_{seed}"  # made below only if the seed runs: a skipped seed leaves no empty dir
         if bool(cfg.resume) and parent_id is not None:
@@ -309,16 +415,25 @@ def run_job(cfg: DictConfig, *, job_dir: str | Path | None = None, progress: boo
                 done_id, done_status = done
                 _say(f"seed {seed}: skipped, already recorded as run {done_id} ({done_status} earlier; "
                      f"resume=false reruns it)")
-                summary.append({"seed": seed, "status": "skipped", "run_id": done_id,
-                                "reason": f"{done_status} earlier"})
+                rows[seed] = {"seed": seed, "status": "skipped", "run_id": done_id,
+                              "reason": f"{done_status} earlier"}
                 continue
+        pending.append((seed, sd))
+
+    budget = thread_budget()
+    workers = seed_workers_for(cfg, len(pending), budget)
+
+    def start(seed: int, sd: Path, threads: int | None, child_progress) -> Any:
         claim_seed_dir(sd, config_hash=chash)  # before any write: two runs sharing a run dir must not mix
         write_json(sd, "params.json", {**params, "seed": str(seed)})
         write_status(sd, status="running", seed=seed, config_hash=chash, experiment=experiment, mlflow_uri=uri,
                      parent_key=chash, started=utc_now())
-        proc = ctx.Process(target=_seed_main, args=(cfg_yaml, seed, str(sd), progress), name=f"seed-{seed}")
-        proc.start()
-        proc.join()
+        proc = ctx.Process(target=_seed_main, args=(cfg_yaml, seed, str(sd), child_progress), name=f"seed-{seed}")
+        with thread_env(threads):  # a spawned child reads the environment as it is at start()
+            proc.start()
+        return proc
+
+    def finish(seed: int, sd: Path, proc) -> None:
         status = read_status(sd)
         killed = proc.exitcode != 0 or status.get("status") == "running"
         if killed:  # the child never wrote its verdict: record why, so nothing is lost
@@ -341,8 +456,17 @@ def run_job(cfg: DictConfig, *, job_dir: str | Path | None = None, progress: boo
             run_id = log_seed_dir(sd, uri=log_uri, experiment=experiment, parent_run_id=parent_id, **retry)
         except RecordError as exc:
             _say(f"seed {seed}: recorded in {sd} but not logged ({exc})", "yellow")
-        summary.append({"seed": seed, "status": status["status"], "reason": status.get("reason"), "run_id": run_id,
-                        "dir": str(sd)})
+        rows[seed] = {"seed": seed, "status": status["status"], "reason": status.get("reason"), "run_id": run_id,
+                      "dir": str(sd)}
+
+    if workers <= 1:
+        for seed, sd in pending:
+            proc = start(seed, sd, None, progress)
+            proc.join()
+            finish(seed, sd, proc)
+    else:
+        _run_seeds_in_parallel(pending, workers, budget, start, finish, progress)
+    summary = [rows[seed] for seed in dict.fromkeys(int(s) for s in cfg.seeds)]
     if parent_id is not None:
         try:
             update_parent(uri, parent_id)

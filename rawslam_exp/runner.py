@@ -25,7 +25,8 @@ from rawslam_exp.config import choice_str
 from rawslam_exp.console import progress_bar
 from rawslam_exp.data.poses import write_tum_trajectory
 from rawslam_exp.eval.evaluate import EvalOutcome, evaluate_result, render_indices_for
-from rawslam_exp.records.rundir import system_metrics, utc_now, write_frames, write_json, write_status
+from rawslam_exp.records.rundir import (PROGRESS_FILE, system_metrics, utc_now, write_frames, write_json,
+                                        write_status)
 
 #: frame at which on-demand faults fire (fault=backbone_exception | nan_map | kill), clamped to the stream
 FAULT_FRAME = 3
@@ -84,13 +85,17 @@ def warm_up_kernels(cfg: DictConfig) -> None:
         fast.warm_up(dtypes=dtypes)
 
 
-def run_frames(cfg: DictConfig, scene, backbone, *, progress: bool = True, label: str = "") -> str | None:
-    """Feed every frame to the backbone; returns the early-stop reason, if any. Faults fire here."""
+def run_frames(cfg: DictConfig, scene, backbone, *, progress: bool = True, label: str = "",
+               progress_dir: Path | None = None) -> str | None:
+    """Feed every frame to the backbone; returns the early-stop reason, if any. Faults fire here.
+
+    ``progress_dir``: write the frame count to ``<progress_dir>/progress.json`` after each frame instead of
+    drawing a bar (a seed running beside others; the job draws the bars)."""
     fault = choice_str(cfg.fault)
     n = len(scene.frames)
     fault_at = min(FAULT_FRAME, max(0, n - 1))
     t0 = time.perf_counter()
-    bar = progress_bar(TextColumn("{task.fields[info]}")) if progress else None
+    bar = progress_bar(TextColumn("{task.fields[info]}")) if progress and progress_dir is None else None
     task = bar.add_task(label or "frames", total=n, info="") if bar else None
     try:
         if bar:
@@ -106,11 +111,15 @@ def run_frames(cfg: DictConfig, scene, backbone, *, progress: bool = True, label
                 return str(stop)
             if i == fault_at and fault == "nan_map":
                 backbone.poison_map()
-            if bar:
+            if bar or progress_dir is not None:
                 fps = (i + 1) / max(1e-9, time.perf_counter() - t0)
                 loss = row.get("loss")
-                bar.update(task, advance=1, info=f"{fps:5.2f} fps  loss {loss if loss is None else f'{loss:.4f}'}  "
-                           f"G {row.get('n_gaussians', 0)}  KF {row.get('n_keyframes', 1)}")
+                info = (f"{fps:5.2f} fps  loss {loss if loss is None else f'{loss:.4f}'}  "
+                        f"G {row.get('n_gaussians', 0)}  KF {row.get('n_keyframes', 1)}")
+                if bar:
+                    bar.update(task, advance=1, info=info)
+                else:
+                    write_json(progress_dir, PROGRESS_FILE, {"done": i + 1, "total": n, "info": info})
     finally:
         if bar:
             bar.stop()
@@ -163,8 +172,9 @@ def environment_text(threads: int) -> str:
                       f"torch_threads {threads}", f"torch {torch.__version__}", "", *pkgs]) + "\n"
 
 
-def run_seed(cfg: DictConfig, seed: int, seed_dir: str | Path, *, progress: bool = True) -> SeedOutcome:
-    """Run one seed into ``seed_dir``; never raises for a failed run."""
+def run_seed(cfg: DictConfig, seed: int, seed_dir: str | Path, *, progress: bool | str = True) -> SeedOutcome:
+    """Run one seed into ``seed_dir``; never raises for a failed run. ``progress``: True a bar, False none,
+    ``"file"`` the frame count in ``<seed_dir>/progress.json`` (seeds side by side, app.run_job)."""
     seed_dir = Path(seed_dir)
     seed_dir.mkdir(parents=True, exist_ok=True)
     (seed_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
@@ -180,7 +190,11 @@ def run_seed(cfg: DictConfig, seed: int, seed_dir: str | Path, *, progress: bool
         backbone = make_backbone(str(cfg.backbone.name), cfg, scene_info(scene), seed)
         warm_up_kernels(cfg)
         with system_metrics(seed_dir, bool(cfg.mlflow.system_metrics)):
-            early = run_frames(cfg, scene, backbone, progress=progress, label=f"seed {seed}")
+            early = run_frames(cfg, scene, backbone, progress=bool(progress), label=f"seed {seed}",
+                               progress_dir=seed_dir if progress == "file" else None)
+        if progress == "file":
+            n = len(scene.frames)
+            write_json(seed_dir, PROGRESS_FILE, {"done": n, "total": n, "info": "evaluating"})
         result = backbone.result(render_indices_for(len(scene.frames), int(cfg.eval.every)))
         if early:
             result.early_stop_reason = early

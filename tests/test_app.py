@@ -104,3 +104,54 @@ def test_server_down_completes_and_syncs_later(store, tmp_path):
     assert len(runs) == 1 and json.loads((seed_dir / "status.json").read_text())["mlflow_run_id"]
     assert sync_main([str(tmp_path / "down")]) == 0  # idempotent
     assert len(seed_runs(store, "down")[1]) == 1
+
+
+def test_seed_workers_split_the_thread_budget():
+    from rawslam_exp.app import seed_thread_plan, seed_workers_for
+
+    cpu, gpu = compose(["debug=smoke"]), compose(["debug=smoke", "engine.device=cuda"])
+    assert seed_workers_for(cpu, 3, budget=2) == 2 and seed_workers_for(cpu, 1, budget=2) == 1
+    assert seed_workers_for(cpu, 3, budget=1) == 1  # a launcher that gave this job one thread: one at a time
+    assert seed_workers_for(gpu, 3, budget=8) == 1  # seeds would share the GPU
+    assert seed_workers_for(compose(["debug=smoke", "seed_workers=3"]), 3, budget=2) == 3
+    # 3 seeds on 2 threads: the odd one first at both, then two side by side at one each
+    assert seed_thread_plan(3, 2, 2) == [2, 1, 1]
+    assert seed_thread_plan(2, 2, 2) == [1, 1] and seed_thread_plan(4, 2, 2) == [1, 1, 1, 1]
+    assert seed_thread_plan(3, 1, 2) == [2, 2, 2]  # one at a time: the whole budget each
+    assert seed_thread_plan(5, 2, 8) == [8, 4, 4, 4, 4] and seed_thread_plan(3, 3, 2) == [1, 1, 1]
+    with pytest.raises(ValueError, match="seed_workers"):
+        from rawslam_exp.app import validate_config
+
+        validate_config(compose(["debug=smoke", "seed_workers=0"]))
+
+
+#: seed metrics that are results (not timings or machine load)
+RESULT_METRICS = ("ate_rmse_cm", "ate_mean_cm", "ate_rmse_kf_cm", "depth_l1_cm", "depth_l1_all_cm", "n_frames",
+                  "n_keyframes", "n_gaussians", "psnr", "ssim")
+
+
+def _torch_threads(seed_dir):
+    line = next(ln for ln in (seed_dir / "env.txt").read_text().splitlines() if ln.startswith("torch_threads"))
+    return int(line.split()[1])
+
+
+def test_seeds_side_by_side_record_what_one_at_a_time_records(store, tmp_path, monkeypatch):
+    monkeypatch.setenv("RAWSLAM_THREADS", "2")  # the job's budget, as a launcher sets it
+    seeds = ["backbone=static", "seeds=[0,1,2]"]
+    side = job(store, tmp_path, [*seeds, "seed_workers=2"], "side_by_side")
+    for var in ("OMP_NUM_THREADS", "NUMBA_NUM_THREADS", "MKL_NUM_THREADS"):
+        monkeypatch.setenv(var, "1")  # the same threads one at a time, so the numbers must agree exactly
+    one = job(store, tmp_path, [*seeds, "seed_workers=1"], "one_at_a_time")
+    assert [s["seed"] for s in side] == [0, 1, 2] and {s["status"] for s in side + one} == {"ok"}
+    assert [_torch_threads(tmp_path / "side_by_side" / f"seed_{k}") for k in range(3)] == [2, 1, 1]
+    assert not list((tmp_path / "side_by_side").glob("seed_*/progress.json"))  # removed when each seed ends
+    metrics = {name: {r.data.params["seed"]: r.data.metrics for r in seed_runs(store, name)[1]}
+               for name in ("side_by_side", "one_at_a_time")}
+    for seed in ("0", "1", "2"):  # the static backbone's numbers do not depend on threads or timing
+        a, b = metrics["side_by_side"][seed], metrics["one_at_a_time"][seed]
+        assert {"ate_rmse_cm", "n_frames"} <= set(a)
+        assert {k: a[k] for k in RESULT_METRICS if k in a} == {k: b[k] for k in RESULT_METRICS if k in b}
+    killed = job(store, tmp_path, ["backbone=static", "seeds=[5,6]", "fault=kill", "seed_workers=2"], "side_killed")
+    assert [s["status"] for s in killed] == ["failed", "failed"]
+    assert all("killed by signal 9" in s["reason"] for s in killed)
+    assert {r.info.status for r in seed_runs(store, "side_killed")[1]} == {"KILLED"}

@@ -229,13 +229,12 @@ def test_launcher_presets_compose(monkeypatch):
     from rawslam_exp.compose import compose
 
     monkeypatch.delenv("SLURM_CPUS_PER_TASK", raising=False)
-    joblib = compose(["hydra/launcher=rawslam_joblib"], return_hydra_config=True).hydra
-    assert joblib.launcher._target_.endswith("JoblibLauncher") and joblib.launcher.n_jobs == -1
-    threads = {k: joblib.job.env_set[k] for k in ("OMP_NUM_THREADS", "NUMBA_NUM_THREADS", "MKL_NUM_THREADS")}
-    assert threads == dict.fromkeys(threads, "1")
-    wider = compose(["hydra/launcher=rawslam_joblib", "hydra.job.env_set.RAWSLAM_THREADS=4"],
-                    return_hydra_config=True).hydra.job.env_set
-    assert (wider.OMP_NUM_THREADS, wider.NUMBA_NUM_THREADS) == ("4", "4")  # one knob sets every library
+    default = compose([], return_hydra_config=True).hydra  # the sweep launcher unless -m names another
+    assert default.launcher._target_.endswith("RawslamJoblibLauncher") and default.launcher.n_jobs == -1
+    assert default.launcher.threads_per_job is None  # chosen per batch (test_rawslam_joblib_*)
+    assert "OMP_NUM_THREADS" not in default.job.env_set  # single runs keep the libraries' default
+    basic = compose(["hydra/launcher=basic"], return_hydra_config=True).hydra
+    assert basic.launcher._target_.endswith("BasicLauncher")
 
     local = compose(["hydra/launcher=rawslam_submitit_local"], return_hydra_config=True).hydra
     assert local.launcher._target_.endswith("LocalLauncher") and local.launcher.timeout_min > 60

@@ -7,7 +7,7 @@ other's seeds (resume). It therefore leaves out whatever does not change a resul
 | --- | --- |
 | ``seeds``, ``seed`` | seeds are the repetitions *of* a configuration |
 | ``mlflow``, ``hydra`` | where and how a run is recorded or launched |
-| ``resume``, ``fault`` | control flow of the runner, not the experiment |
+| ``resume``, ``fault``, ``seed_workers`` | control flow of the runner, not the experiment |
 | ``scene.root``, ``engine.cache_dir``, ``eval.lpips_weights`` | machine-specific data paths; the scene's *content* enters through ``scene_digest`` instead |
 
 and adds what the config cannot see: the scene digest (same name, other data) and the code version (a bug
@@ -26,7 +26,7 @@ from typing import Any, Mapping
 from omegaconf import DictConfig, OmegaConf
 
 #: Top-level keys left out of the hash.
-EXCLUDED_KEYS: tuple[str, ...] = ("seeds", "seed", "mlflow", "hydra", "resume", "fault")
+EXCLUDED_KEYS: tuple[str, ...] = ("seeds", "seed", "mlflow", "hydra", "resume", "fault", "seed_workers")
 #: Dotted keys of machine-specific data paths left out of the hash.
 DATA_PATH_KEYS: tuple[str, ...] = ("scene.root", "engine.cache_dir", "eval.lpips_weights")
 

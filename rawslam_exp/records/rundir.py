@@ -27,6 +27,8 @@ TAGS_FILE = "tags.json"
 METRICS_FILE = "metrics.json"
 FRAMES_FILE = "frames.csv"
 SYSTEM_METRICS_FILE = "system_metrics.csv"
+#: frames done / total while a seed runs beside others (app draws their bars); removed when the seed ends
+PROGRESS_FILE = "progress.json"
 
 STATUS_VALUES = ("running", "ok", "failed")
 #: status.json fields and their defaults; ``write_status`` refuses any other key (typos lose records).

@@ -1,0 +1,1 @@
+"""rawslam-exp's Hydra launcher plugin (Hydra discovers launchers only inside the ``hydra_plugins`` package)."""

@@ -1,0 +1,94 @@
+"""The default sweep launcher: hydra-joblib-launcher, with the thread count per job chosen from the batch.
+
+Written here because the plugin fixes threads nowhere and a yaml ``env_set`` cannot know how many jobs a batch
+has: N jobs at one thread each keep N cores busy (``bench sweep``: 1.5× the runs per minute of one job at a
+time on 2 cores), but a one-job sweep at one thread would leave the other cores idle. So each batch runs
+``workers = min(n_jobs, len(batch))`` jobs at once with ``cores // workers`` torch / numba threads each, set
+through ``hydra.job.env_set`` (the seed processes a job spawns inherit it). Single runs (no ``-m``) never
+reach a launcher and keep the libraries' default (all cores).
+
+``hydra.launcher.threads_per_job`` (or ``hydra.job.env_set.RAWSLAM_THREADS``) overrides the choice; any other
+``env_set`` key the user set on the command line is kept.
+"""
+# no `from __future__ import annotations`: Hydra's plugin scan imports this module without registering it in
+# sys.modules, and a dataclass with string annotations then cannot resolve them
+import logging
+from dataclasses import dataclass
+from typing import Any, Optional, Sequence
+
+from hydra.core.config_store import ConfigStore
+from hydra.core.utils import JobReturn
+from hydra_plugins.hydra_joblib_launcher.config import JobLibLauncherConf
+from hydra_plugins.hydra_joblib_launcher.joblib_launcher import JoblibLauncher
+from omegaconf import open_dict
+
+log = logging.getLogger(__name__)
+
+THREAD_VARS = ("RAWSLAM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
+
+
+def usable_cores() -> int:
+    """The CPUs joblib's ``n_jobs=-1`` counts (cgroup and affinity limits included)."""
+    from joblib import cpu_count
+
+    return max(1, int(cpu_count()))
+
+
+def workers_for(n_jobs: Optional[int], n_batch: int, cores: int) -> int:
+    """Concurrent jobs: joblib's meaning of ``n_jobs`` (−1 all cores, −2 all but one, None one), capped by the
+    batch."""
+    if n_jobs is None or n_jobs == 0:
+        n = 1
+    elif n_jobs < 0:
+        n = max(1, cores + 1 + int(n_jobs))
+    else:
+        n = int(n_jobs)
+    return max(1, min(n, n_batch))
+
+
+def threads_for(workers: int, cores: int) -> int:
+    return max(1, cores // workers)
+
+
+@dataclass
+class RawslamJoblibLauncherConf(JobLibLauncherConf):
+    _target_: str = "hydra_plugins.rawslam_launcher.rawslam_joblib_launcher.RawslamJoblibLauncher"
+    # torch / numba threads per job; null: usable cores // concurrent jobs of the batch
+    threads_per_job: Optional[int] = None
+
+
+# the schema's name differs from the yaml preset's (conf/hydra/launcher/rawslam_joblib.yaml lists it in its
+# defaults, and a preset named like its schema would include itself)
+ConfigStore.instance().store(group="hydra/launcher", name="rawslam_joblib_schema", node=RawslamJoblibLauncherConf,
+                             provider="rawslam_exp")
+
+
+class RawslamJoblibLauncher(JoblibLauncher):
+    def __init__(self, threads_per_job: Optional[int] = None, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        self.threads_per_job = threads_per_job
+        self._user_env: Optional[set] = None
+
+    def launch(self, job_overrides: Sequence[Sequence[str]], initial_job_idx: int) -> Sequence[JobReturn]:
+        assert self.config is not None
+        cores = usable_cores()
+        workers = workers_for(self.joblib.get("n_jobs", -1), len(job_overrides), cores)
+        with open_dict(self.config):
+            env = self.config.hydra.job.env_set
+            if self._user_env is None:  # what the user set, remembered before the first batch adds ours
+                self._user_env = set(env.keys())
+            if self.threads_per_job:
+                threads = int(self.threads_per_job)
+            elif "RAWSLAM_THREADS" in self._user_env:  # hydra.job.env_set.RAWSLAM_THREADS=4 sets them all
+                threads = int(env["RAWSLAM_THREADS"])
+            else:
+                threads = threads_for(workers, cores)
+            for key in THREAD_VARS:
+                if key not in self._user_env:
+                    env[key] = str(threads)
+            if "OMP_WAIT_POLICY" not in self._user_env:
+                env["OMP_WAIT_POLICY"] = "PASSIVE"  # idle OpenMP threads otherwise spin on the others' cores
+        self.joblib["n_jobs"] = workers
+        log.info("rawslam_joblib: %d jobs, %d at once, %d thread(s) each (%d usable cores)", len(job_overrides),
+                 workers, threads, cores)
+        return super().launch(job_overrides, initial_job_idx)

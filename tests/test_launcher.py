@@ -1,0 +1,80 @@
+"""The default sweep launcher (hydra_plugins/rawslam_launcher): jobs in parallel, the cores split between them."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from conftest import clean_env, run_cli
+from hydra_plugins.hydra_joblib_launcher.joblib_launcher import JoblibLauncher
+from hydra_plugins.rawslam_launcher import rawslam_joblib_launcher as rl
+from omegaconf import OmegaConf
+
+
+def test_workers_follow_joblib_n_jobs_capped_by_the_batch():
+    assert rl.workers_for(-1, 8, cores=2) == 2
+    assert rl.workers_for(-1, 1, cores=2) == 1  # a one-job sweep: one worker
+    assert rl.workers_for(-2, 8, cores=4) == 3  # joblib: all but one
+    assert rl.workers_for(3, 8, cores=2) == 3  # an explicit n_jobs is kept (oversubscribing is the user's call)
+    assert rl.workers_for(None, 8, cores=2) == 1
+    assert [rl.threads_for(w, 2) for w in (1, 2, 3)] == [2, 1, 1]
+    assert rl.threads_for(2, 16) == 8
+
+
+def _launch(monkeypatch, n_batch: int, cores: int, env_set: dict | None = None, **launcher_kw):
+    """Run the launcher's launch() with joblib's own launch replaced: what it hands joblib."""
+    seen = {}
+
+    def fake_launch(self, job_overrides, initial_job_idx):
+        seen["env"] = dict(self.config.hydra.job.env_set)
+        seen["n_jobs"] = self.joblib["n_jobs"]
+        return []
+
+    monkeypatch.setattr(JoblibLauncher, "launch", fake_launch)
+    monkeypatch.setattr(rl, "usable_cores", lambda: cores)
+    launcher = rl.RawslamJoblibLauncher(n_jobs=-1, pre_dispatch="n_jobs", **launcher_kw)
+    launcher.setup(hydra_context=None, task_function=None,
+                   config=OmegaConf.create({"hydra": {"job": {"env_set": dict(env_set or {})}}}))
+    launcher.launch([[f"loss=l{i}"] for i in range(n_batch)], 0)
+    return seen
+
+
+def test_threads_are_the_cores_split_between_the_jobs_that_run_at_once(monkeypatch):
+    eight = _launch(monkeypatch, 8, cores=2)
+    assert eight["n_jobs"] == 2
+    assert {k: eight["env"][k] for k in rl.THREAD_VARS} == dict.fromkeys(rl.THREAD_VARS, "1")
+    assert eight["env"]["OMP_WAIT_POLICY"] == "PASSIVE"
+    one = _launch(monkeypatch, 1, cores=2)
+    assert one["n_jobs"] == 1 and one["env"]["NUMBA_NUM_THREADS"] == "2"  # one job keeps both cores
+    wide = _launch(monkeypatch, 3, cores=16)
+    assert wide["n_jobs"] == 3 and wide["env"]["OMP_NUM_THREADS"] == "5"
+
+
+def test_threads_set_by_the_user_win(monkeypatch):
+    knob = _launch(monkeypatch, 8, cores=2, threads_per_job=3)
+    assert knob["env"]["NUMBA_NUM_THREADS"] == "3" and knob["n_jobs"] == 2
+    one_var = _launch(monkeypatch, 8, cores=2, env_set={"RAWSLAM_THREADS": "4"})
+    assert {k: one_var["env"][k] for k in rl.THREAD_VARS} == dict.fromkeys(rl.THREAD_VARS, "4")
+    kept = _launch(monkeypatch, 8, cores=2, env_set={"OMP_WAIT_POLICY": "ACTIVE", "MKL_NUM_THREADS": "2"})
+    assert kept["env"]["OMP_WAIT_POLICY"] == "ACTIVE" and kept["env"]["MKL_NUM_THREADS"] == "2"
+    assert kept["env"]["OMP_NUM_THREADS"] == "1"
+
+
+def _seed_threads(sweep_dir: Path) -> list[int]:
+    """torch_threads as each seed process recorded it (env.txt), job by job."""
+    out = []
+    for env_txt in sorted(sweep_dir.glob("*/seed_*/env.txt")):
+        line = next(ln for ln in env_txt.read_text().splitlines() if ln.startswith("torch_threads"))
+        out.append(int(line.split()[1]))
+    return out
+
+
+@pytest.mark.parametrize("losses,n_jobs", [("l1,reinhard", 2), ("l1", 1)])
+def test_a_default_sweep_gives_each_seed_its_share_of_the_cores(tmp_path, losses, n_jobs):
+    """The real CLI with no launcher named: the seed processes run with cores // concurrent jobs threads."""
+    sweep_dir = tmp_path / "multirun"
+    proc = run_cli(["-m", f"loss={losses}", "debug=smoke", "backbone=static", "seeds=[0]",
+                    f"mlflow.uri=sqlite:///{tmp_path / 'mlflow.db'}", f"hydra.sweep.dir={sweep_dir}"],
+                   cwd=tmp_path, env=clean_env(), timeout=600)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    cores = rl.usable_cores()
+    assert _seed_threads(sweep_dir) == [rl.threads_for(min(n_jobs, cores), cores)] * n_jobs
