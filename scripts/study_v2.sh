@@ -1,0 +1,52 @@
+#!/usr/bin/env bash
+# Issue 16's synthetic study in chunks: one MLflow experiment (rawslam-study-v2) with resume, so a chunk that a
+# session ends in the middle of is finished by the next run of the same chunk (finished seeds are skipped), and
+# an export of every finished run into the repository after each chunk (nothing lives only in mlflow.db).
+#
+#   bash scripts/study_v2.sh CHUNK [extra overrides]   # run one chunk, then export
+#   bash scripts/study_v2.sh export                     # export only
+#
+# Chunks (300 frames, seeds 0-2, the calibrated presets; 150 frames for the stressors, as the issue allows):
+#   standard                the four headline methods on synthetic/standard
+#   ldr:<preset>            the ablation's 7 LDR configurations on sunlit_window | dark_candles | high_contrast
+#   hdr:<preset>            the ablation's 7 HDR configurations on one hard preset
+#   gt_mapping              the gt_mapping sweep (7 configurations x 4 presets, GT poses)
+#   stressors               the stressor sweep on high_contrast, baseline_ldr and ours_hdr
+#   basin                   diagnose basin --grid full on high_contrast, 10 trials per offset size
+#
+# STUDY_CODE_VERSION enters config_hash (records/hashing.code_version): it stays the commit the study started at
+# while the commits after it change no result (speed, launch, records only), so resume keeps matching. A commit
+# that changes what is computed must start a new study (a new experiment and version), never mix into this one.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+ROOT=$PWD
+PY=${PY:-$ROOT/.venv/bin/python}
+WORK=${STUDY_DIR:-$ROOT/study_v2}          # run dirs and mlflow.db (git-ignored); the export is the record
+EXPERIMENT=rawslam-study-v2
+export RAWSLAM_CODE_VERSION=${STUDY_CODE_VERSION:-59cadccae2a0238bc6a35d2ecf597c9b4f27accf}
+OUT=$ROOT/reports/results/synthetic_study.csv
+LDR=baseline_ldr,ablation_ldr_log,ablation_ldr_reinhard,ablation_ldr_reinhard_log,ablation_ldr_reinhard_log_nossim,ablation_ldr_weight_reinhard_log_nossim,ours_ldr
+HDR=vanilla_hdr,hdr_module,ablation_hdr_reinhard,ablation_hdr_reinhard_log,ablation_hdr_weight_reinhard_log,ablation_hdr_reinhard_log_ssim,ours_hdr
+mkdir -p "$WORK"
+cd "$WORK"
+chunk=${1:?usage: study_v2.sh CHUNK|export [overrides]}
+shift || true
+sweep() { "$PY" -m rawslam_exp -m mlflow.experiment=$EXPERIMENT "$@"; }
+case "$chunk" in
+  standard) sweep +sweep=synthetic_ablation "hydra.sweeper.params.method='baseline_ldr,vanilla_hdr,ours_ldr,ours_hdr'" \
+              hydra.sweeper.params.scene=synthetic/standard "$@" ;;
+  ldr:*|hdr:*)
+    preset=${chunk#*:}; [ "${chunk%%:*}" = ldr ] && methods=$LDR || methods=$HDR
+    sweep +sweep=synthetic_ablation "hydra.sweeper.params.method='$methods'" \
+      hydra.sweeper.params.scene=synthetic/$preset "$@" ;;
+  gt_mapping) sweep +sweep=gt_mapping "$@" ;;
+  stressors) sweep +sweep=stressors hydra.sweeper.params.scene=synthetic/high_contrast \
+               "hydra.sweeper.params.method='baseline_ldr,ours_hdr'" scene.max_frames=150 "$@" ;;
+  basin) "$PY" -m rawslam_exp.diagnose basin synthetic/high_contrast --grid full --trials 10 \
+           --experiment $EXPERIMENT --uri sqlite:///mlflow.db "$@" ;;  # 10 trials: one success is 10 %
+  export) ;;
+  *) echo "study_v2.sh: unknown chunk '$chunk' (standard, ldr:<preset>, hdr:<preset>, gt_mapping, stressors, basin, export)" >&2
+     exit 2 ;;
+esac
+"$PY" -m rawslam_exp.report export --experiment $EXPERIMENT --tracking-uri sqlite:///mlflow.db --out "$OUT"
+echo "exported to $OUT: commit it; tables: python -m rawslam_exp.report synthetic_study --runs $OUT"
