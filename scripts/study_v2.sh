@@ -21,6 +21,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 ROOT=$PWD
 PY=${PY:-$ROOT/.venv/bin/python}
+export PYTHONPATH=$ROOT${PYTHONPATH:+:$PYTHONPATH}  # this checkout's code, also from a worktree beside the install
 WORK=${STUDY_DIR:-$ROOT/study_v2}          # run dirs and mlflow.db (git-ignored); the export is the record
 EXPERIMENT=rawslam-study-v2
 export RAWSLAM_CODE_VERSION=${STUDY_CODE_VERSION:-59cadccae2a0238bc6a35d2ecf597c9b4f27accf}
