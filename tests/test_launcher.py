@@ -25,7 +25,7 @@ def _launch(monkeypatch, n_batch: int, cores: int, env_set: dict | None = None, 
     seen = {}
 
     def fake_launch(self, job_overrides, initial_job_idx):
-        seen["env"] = dict(self.config.hydra.job.env_set)
+        seen["overrides"] = [list(o) for o in job_overrides]
         seen["n_jobs"] = self.joblib["n_jobs"]
         return []
 
@@ -35,6 +35,12 @@ def _launch(monkeypatch, n_batch: int, cores: int, env_set: dict | None = None, 
     launcher.setup(hydra_context=None, task_function=None,
                    config=OmegaConf.create({"hydra": {"job": {"env_set": dict(env_set or {})}}}))
     launcher.launch([[f"loss=l{i}"] for i in range(n_batch)], 0)
+    # every job keeps its own overrides and gets the same env_set overrides after them
+    assert [o[0] for o in seen["overrides"]] == [f"loss=l{i}" for i in range(n_batch)]
+    extras = {tuple(o[1:]) for o in seen["overrides"]}
+    assert len(extras) == 1
+    prefix = "++hydra.job.env_set."
+    seen["env"] = {**(env_set or {}), **dict(e[len(prefix):].split("=", 1) for e in extras.pop())}
     return seen
 
 
@@ -69,12 +75,20 @@ def _seed_threads(sweep_dir: Path) -> list[int]:
 
 
 @pytest.mark.parametrize("losses,n_jobs", [("l1,reinhard", 2), ("l1", 1)])
-def test_a_default_sweep_gives_each_seed_its_share_of_the_cores(tmp_path, losses, n_jobs):
-    """The real CLI with no launcher named: the seed processes run with cores // concurrent jobs threads."""
+def test_a_default_sweep_gives_each_job_its_share_of_the_cores(tmp_path, losses, n_jobs):
+    """The real CLI with no launcher named: each job's config carries its thread share (loky limits its workers'
+    threads on its own, so the seeds' thread count alone would not show that the share reached the job), and
+    the job's two seeds run one after another when the share is one thread."""
     sweep_dir = tmp_path / "multirun"
-    proc = run_cli(["-m", f"loss={losses}", "debug=smoke", "backbone=static", "seeds=[0]",
+    proc = run_cli(["-m", f"loss={losses}", "debug=smoke", "backbone=static", "seeds=[0,1]",
                     f"mlflow.uri=sqlite:///{tmp_path / 'mlflow.db'}", f"hydra.sweep.dir={sweep_dir}"],
                    cwd=tmp_path, env=clean_env(), timeout=600)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     cores = rl.usable_cores()
-    assert _seed_threads(sweep_dir) == [rl.threads_for(min(n_jobs, cores), cores)] * n_jobs
+    share = rl.threads_for(min(n_jobs, cores), cores)
+    for job in sorted(sweep_dir.glob("[0-9]*")):
+        env_set = OmegaConf.load(job / ".hydra" / "hydra.yaml").hydra.job.env_set
+        assert {k: env_set[k] for k in rl.THREAD_VARS} == dict.fromkeys(rl.THREAD_VARS, str(share))
+        side_by_side = "2 at a time" in (job / "__main__.log").read_text()
+        assert side_by_side == (share >= 2)  # seed_workers follows the job's share
+    assert _seed_threads(sweep_dir) == ([1, 1] if share >= 2 else [share] * 2) * n_jobs

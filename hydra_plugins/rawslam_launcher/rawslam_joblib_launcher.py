@@ -4,7 +4,8 @@ Written here because the plugin fixes threads nowhere and a yaml ``env_set`` can
 has: N jobs at one thread each keep N cores busy (``bench sweep``: 1.5× the runs per minute of one job at a
 time on 2 cores), but a one-job sweep at one thread would leave the other cores idle. So each batch runs
 ``workers = min(n_jobs, len(batch))`` jobs at once with ``cores // workers`` torch / numba threads each, set
-through ``hydra.job.env_set`` (the seed processes a job spawns inherit it). Single runs (no ``-m``) never
+through ``hydra.job.env_set`` overrides of each job (the seed processes a job spawns inherit the variables; the
+job's ``app.run_job`` reads ``RAWSLAM_THREADS`` as its budget for running seeds side by side). Single runs (no ``-m``) never
 reach a launcher and keep the libraries' default (all cores).
 
 ``hydra.launcher.threads_per_job`` (or ``hydra.job.env_set.RAWSLAM_THREADS``) overrides the choice; any other
@@ -20,7 +21,6 @@ from hydra.core.config_store import ConfigStore
 from hydra.core.utils import JobReturn
 from hydra_plugins.hydra_joblib_launcher.config import JobLibLauncherConf
 from hydra_plugins.hydra_joblib_launcher.joblib_launcher import JoblibLauncher
-from omegaconf import open_dict
 
 log = logging.getLogger(__name__)
 
@@ -67,28 +67,25 @@ class RawslamJoblibLauncher(JoblibLauncher):
     def __init__(self, threads_per_job: Optional[int] = None, **kwargs: Any) -> None:
         super().__init__(**kwargs)
         self.threads_per_job = threads_per_job
-        self._user_env: Optional[set] = None
 
     def launch(self, job_overrides: Sequence[Sequence[str]], initial_job_idx: int) -> Sequence[JobReturn]:
         assert self.config is not None
         cores = usable_cores()
         workers = workers_for(self.joblib.get("n_jobs", -1), len(job_overrides), cores)
-        with open_dict(self.config):
-            env = self.config.hydra.job.env_set
-            if self._user_env is None:  # what the user set, remembered before the first batch adds ours
-                self._user_env = set(env.keys())
-            if self.threads_per_job:
-                threads = int(self.threads_per_job)
-            elif "RAWSLAM_THREADS" in self._user_env:  # hydra.job.env_set.RAWSLAM_THREADS=4 sets them all
-                threads = int(env["RAWSLAM_THREADS"])
-            else:
-                threads = threads_for(workers, cores)
-            for key in THREAD_VARS:
-                if key not in self._user_env:
-                    env[key] = str(threads)
-            if "OMP_WAIT_POLICY" not in self._user_env:
-                env["OMP_WAIT_POLICY"] = "PASSIVE"  # idle OpenMP threads otherwise spin on the others' cores
+        user_env = self.config.hydra.job.env_set  # the command line's hydra.job.env_set.* (each job gets them)
+        if self.threads_per_job:
+            threads = int(self.threads_per_job)
+        elif "RAWSLAM_THREADS" in user_env:  # hydra.job.env_set.RAWSLAM_THREADS=4 sets them all
+            threads = int(user_env["RAWSLAM_THREADS"])
+        else:
+            threads = threads_for(workers, cores)
+        env = {key: str(threads) for key in THREAD_VARS if key not in user_env}
+        if "OMP_WAIT_POLICY" not in user_env:
+            env["OMP_WAIT_POLICY"] = "PASSIVE"  # idle OpenMP threads otherwise spin on the others' cores
+        # as overrides of each job: every job's config is composed anew from its overrides (the plugin's
+        # load_sweep_config), so a change to this launcher's config would not reach it
+        extra = [f"++hydra.job.env_set.{key}={value}" for key, value in env.items()]
         self.joblib["n_jobs"] = workers
         log.info("rawslam_joblib: %d jobs, %d at once, %d thread(s) each (%d usable cores)", len(job_overrides),
                  workers, threads, cores)
-        return super().launch(job_overrides, initial_job_idx)
+        return super().launch([[*overrides, *extra] for overrides in job_overrides], initial_job_idx)
