@@ -1,0 +1,25 @@
+"""The exports committed under reports/results/ rebuild their tables with today's report code (from the file
+alone, as on a fresh clone): a change to the loaders or the table specs that breaks them fails here."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import pandas as pd
+
+from rawslam_exp.report.study import build_synthetic_study
+
+RESULTS = Path(__file__).resolve().parents[1] / "reports" / "results"
+
+
+def test_the_study_export_rebuilds_the_study_from_the_file_alone(tmp_path):
+    runs = RESULTS / "synthetic_study.csv"
+    seed_runs = pd.read_csv(runs)
+    seed_runs = seed_runs[seed_runs["tags.rawslam.role"] == "seed"]
+    assert len(seed_runs) > 0 and set(seed_runs["params.scene"]) >= {"standard"}
+    written = build_synthetic_study(runs_file=runs, experiment=None, diagnose_experiment=None, out=tmp_path,
+                                    formats=("md", "csv"))
+    doc = (tmp_path / "synthetic_study" / "synthetic_study.md").read_text()
+    assert any(p.name == "synthetic_study.md" for p in written)
+    assert "calibration, standard (300 frames)" in doc  # the verdict the standard chunk exists for
+    per_preset = pd.read_csv(tmp_path / "synthetic_study" / "synthetic_ablation_per_scene.csv")
+    assert per_preset.notna().any().any()
