@@ -29,6 +29,7 @@ from rawslam_exp.config import CONF_DIR, choice_str
 from rawslam_exp.hdr.bitdepth import alpha_threshold_for_bits
 from rawslam_exp.console import console
 from rawslam_exp.records.seed_log import KILLED_REASON
+from rawslam_exp.threads import THREAD_VARS, usable_cores
 
 log = logging.getLogger(__name__)
 
@@ -252,8 +253,6 @@ def _exit_reason(exitcode: int | None) -> str:
     return f"seed process exited with code {exitcode}"
 
 
-#: the environment variables that fix a process's torch / numba / BLAS threads (read when the libraries start)
-THREAD_VARS = ("RAWSLAM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
 #: how often the parent redraws the progress of seeds running side by side
 POLL_S = 1.0
 
@@ -262,18 +261,15 @@ def thread_budget() -> int:
     """Threads this job may use: ``RAWSLAM_THREADS`` when a launcher set it (its share of the machine), else
     every usable core (joblib's count: cgroup and affinity limits included)."""
     env = os.environ.get("RAWSLAM_THREADS")
-    if env:
-        return max(1, int(env))
-    from joblib import cpu_count
-
-    return max(1, int(cpu_count()))
+    return max(1, int(env)) if env else usable_cores()
 
 
 def seed_workers_for(cfg: DictConfig, n_seeds: int, budget: int) -> int:
     """Seeds of one job that run at once (``seed_workers``; null: one per thread of the budget, on CPU only).
 
     One thread per seed with the seeds side by side keeps both cores of a 2-core machine busy, where one run
-    at two threads keeps about 1.25 busy (its Python between the kernels is single-threaded). On CUDA the
+    at two threads keeps about 1.4 busy (136 % CPU for the main job; its Python between the kernels is
+    single-threaded). On CUDA the
     seeds would share one GPU, so the default stays one at a time there."""
     n = cfg.get("seed_workers")
     if n is None:

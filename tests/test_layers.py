@@ -30,6 +30,7 @@ LAYERS: tuple[tuple[str, int], ...] = (
     ("rawslam_exp.paths", 0),
     ("rawslam_exp.config", 0),  # the switch groups' schemas; the backbones' are registered in rawslam_exp.compose
     ("rawslam_exp.console", 0),  # the shared rich console and progress factory
+    ("rawslam_exp.threads", 0),  # thread variables and core count, shared with the sweep launcher plugin
     ("rawslam_exp.data", 1),
     ("rawslam_exp.engine", 2),
     ("rawslam_exp.hdr", 2),

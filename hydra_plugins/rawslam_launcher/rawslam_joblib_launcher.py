@@ -4,9 +4,9 @@ Written here because the plugin fixes threads nowhere and a yaml ``env_set`` can
 has: N jobs at one thread each keep N cores busy (``bench sweep``: 1.5× the runs per minute of one job at a
 time on 2 cores), but a one-job sweep at one thread would leave the other cores idle. So each batch runs
 ``workers = min(n_jobs, len(batch))`` jobs at once with ``cores // workers`` torch / numba threads each, set
-through ``hydra.job.env_set`` overrides of each job (the seed processes a job spawns inherit the variables; the
-job's ``app.run_job`` reads ``RAWSLAM_THREADS`` as its budget for running seeds side by side). Single runs (no ``-m``) never
-reach a launcher and keep the libraries' default (all cores).
+through ``hydra.job.env_set`` overrides of each job (the seed processes a job spawns inherit the variables;
+the job's ``app.run_job`` reads ``RAWSLAM_THREADS`` as its budget for running seeds side by side). Single runs
+(no ``-m``) never reach a launcher and keep the libraries' default (all cores).
 
 ``hydra.launcher.threads_per_job`` (or ``hydra.job.env_set.RAWSLAM_THREADS``) overrides the choice; any other
 ``env_set`` key the user set on the command line is kept.
@@ -22,17 +22,9 @@ from hydra.core.utils import JobReturn
 from hydra_plugins.hydra_joblib_launcher.config import JobLibLauncherConf
 from hydra_plugins.hydra_joblib_launcher.joblib_launcher import JoblibLauncher
 
+from rawslam_exp.threads import THREAD_VARS, usable_cores
+
 log = logging.getLogger(__name__)
-
-THREAD_VARS = ("RAWSLAM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
-
-
-def usable_cores() -> int:
-    """The CPUs joblib's ``n_jobs=-1`` counts (cgroup and affinity limits included)."""
-    from joblib import cpu_count
-
-    return max(1, int(cpu_count()))
-
 
 def workers_for(n_jobs: Optional[int], n_batch: int, cores: int) -> int:
     """Concurrent jobs: joblib's meaning of ``n_jobs`` (−1 all cores, −2 all but one, None one), capped by the
