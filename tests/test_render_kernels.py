@@ -92,6 +92,55 @@ def test_pose_only_backward_matches_full_and_reference(w, h, n, seed, thr):
     assert float((o_pose.color - o_ref.color).detach().norm() / o_ref.color.detach().norm()) < 1e-6
 
 
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("n", [0, 37, 900])
+def test_pose_only_projection_backward_folds_reduction_and_sum(dtype, n):
+    """project_bwd_pose sums the pairs per Gaussian exactly as reduce_pairs does (bit for bit, columns 5-8
+    zero), forms the same per-Gaussian pose rows as project_bwd, and its float64 chunk sums add up to the
+    float64 sum of those rows that the backward used to take in torch."""
+    import torch
+
+    from rawslam_exp.bench.raster import make_scene
+    from rawslam_exp.engine.render import fast
+
+    tdt = torch.float32 if dtype == np.float32 else torch.float64
+    *inputs, K = make_scene(max(n, 1), 64, 48, tdt, seed=n)
+    inputs = [t[:n] if i < 5 else t for i, t in enumerate(inputs)]
+
+    class _Ctx:                                   # the forward's state without autograd
+        def save_for_backward(self, *_):
+            pass
+
+        def mark_non_differentiable(self, *_):
+            pass
+
+    ctx = _Ctx()
+    fast.RasterizeFast.forward(ctx, *inputs, torch.zeros(3, dtype=tdt), K, 64, 48, 1 / 255)
+    (m, q, s, w, o, c, bg, cam, cst, p2d, ext, visible, tile_offsets, tile_gids, g_offsets, g_pairs,
+     coords, T, nc, width, height, _) = ctx.np_state
+    rng = np.random.default_rng(n)
+    gC, gD, gA = (rng.standard_normal(shape).astype(dtype) for shape in ((3, 48, 64), (48, 64), (48, 64)))
+    pair_grads = np.empty((tile_gids.shape[0], 10), dtype)
+    kn.raster_bwd(p2d, ext, o, c, tile_offsets, tile_gids, width, height, cst, coords, bg, T, nc, gC, gD, gA,
+                  pair_grads)
+    g_ref = np.empty((n, 10), dtype)
+    kn.reduce_pairs(pair_grads, g_offsets, g_pairs, g_ref)
+    g_ref[:, 5:9] = 0
+    full_rows = np.empty((n, 12), dtype)
+    full_sums = np.empty((kn.pose_chunks(n), 12))
+    kn.project_bwd(m, q, s, w, cam, visible, cst, g_ref, np.empty((n, 3), dtype), np.empty((n, 4), dtype),
+                   np.empty((n, 3), dtype), full_rows, full_sums)
+    g2d, rows = np.full((n, 10), np.nan, dtype), np.full((n, 12), np.nan, dtype)
+    sums = np.full((kn.pose_chunks(n), 12), np.nan)
+    kn.project_bwd_pose(m, q, s, w, cam, visible, cst, pair_grads, g_offsets, g_pairs, g2d, rows, sums)
+    assert np.array_equal(g2d, g_ref) and np.array_equal(rows, full_rows)
+    want = torch.from_numpy(rows).sum(0, dtype=torch.float64).numpy()
+    assert sums.dtype == np.float64 and np.allclose(sums.sum(0), want, rtol=1e-12, atol=1e-12 * np.abs(want).max(initial=1))
+    assert np.array_equal(sums.sum(0).astype(dtype), want.astype(dtype)) or dtype == np.float64
+    if n:
+        assert np.abs(want).max() > 0                 # the case exercises the gradient
+
+
 # ---------------------------------------------------------------------------------------------------------
 # per-phase profile: attributes time to tracking / mapping without changing what is computed
 

@@ -590,20 +590,6 @@ def reduce_pairs(pair_grads, g_offsets, g_pairs, out):
                 out[g, k] += pair_grads[p, k]
 
 
-@njit(parallel=True, cache=True, error_model="numpy")
-def reduce_pairs_pose(pair_grads, g_offsets, g_pairs, out):
-    """reduce_pairs of the columns raster_bwd_pose writes (u, v, a, b, c: 0–4; z: 9); 5–8 are zeroed."""
-    n = out.shape[0]
-    for g in prange(n):
-        for k in range(10):
-            out[g, k] = 0
-        for q in range(g_offsets[g], g_offsets[g + 1]):
-            p = g_pairs[q]
-            for k in range(5):
-                out[g, k] += pair_grads[p, k]
-            out[g, 9] += pair_grads[p, 9]
-
-
 @njit(inline="always", error_model="numpy")
 def _mm(A, B, out):
     """out = A @ B for small dense matrices (BLAS calls per Gaussian would cost more than the maths)."""
@@ -780,37 +766,72 @@ def _project_bwd_chunk(ch, n_chunks, means, quats, scales, w2c, R, cam, visible,
         g_quats[i, 3] = (dz - qz * dot) / qn
 
 
+N_POSE_CHUNKS = 64
+
+
+def pose_chunks(n: int) -> int:
+    """Rows of the per-chunk pose sums project_bwd and project_bwd_pose write for n Gaussians."""
+    return min(n, N_POSE_CHUNKS)
+
+
+@njit(inline="always", error_model="numpy")
+def _sum_pose_rows(ch, n_chunks, g_pose, pose_sums):
+    """pose_sums[ch] = Σ of the chunk's per-Gaussian pose rows, accumulated in float64 (as the torch sum with
+    dtype=float64 it replaces: one pass over the rows while they are in cache, and no (N, 12) reduction after)."""
+    n = g_pose.shape[0]
+    for k in range(12):
+        pose_sums[ch, k] = 0.0
+    for i in range(ch * n // n_chunks, (ch + 1) * n // n_chunks):
+        for k in range(12):
+            pose_sums[ch, k] += g_pose[i, k]
+
+
 @njit(parallel=True, cache=True, error_model="numpy")
 def project_bwd(means, quats, scales, w2c, cam, visible, cst, g2d,
-                g_means, g_quats, g_scales, g_pose):
+                g_means, g_quats, g_scales, g_pose, pose_sums):
     """Backward of project_fwd: g2d (N, 10) per-Gaussian sums of the pair rows (du, dv, da, db, dc in
     columns 0–4, dz in column 9) → means, quats, scales, and per-Gaussian w2c rows.
 
-    g_pose (N, 12): per-Gaussian dL/dR (row-major 3×3) and dL/dt; summed by the caller.
+    g_pose (N, 12): per-Gaussian dL/dR (row-major 3×3) and dL/dt; pose_sums (pose_chunks(N), 12) float64:
+    their sums per chunk of Gaussians (the caller adds the chunks).
     """
     n = means.shape[0]
     R = np.empty((3, 3), means.dtype)
     for r in range(3):
         for c in range(3):
             R[r, c] = w2c[r, c]
-    n_chunks = min(n, 64)
+    n_chunks = min(n, N_POSE_CHUNKS)         # = pose_chunks(n)
     for ch in prange(n_chunks):
         _project_bwd_chunk(ch, n_chunks, means, quats, scales, w2c, R, cam, visible, cst, g2d,
                            g_means, g_quats, g_scales, g_pose, True)
+        _sum_pose_rows(ch, n_chunks, g_pose, pose_sums)
 
 
 @njit(parallel=True, cache=True, error_model="numpy")
-def project_bwd_pose(means, quats, scales, w2c, cam, visible, cst, g2d, g_pose):
-    """project_bwd for a frozen map (tracking): the per-Gaussian pose rows only, computed as project_bwd
-    computes them (the means, quats and scales gradients are skipped)."""
+def project_bwd_pose(means, quats, scales, w2c, cam, visible, cst, pair_grads, g_offsets, g_pairs, g2d, g_pose,
+                     pose_sums):
+    """project_bwd for a frozen map (tracking), from the per-pair rows of raster_bwd_pose: each chunk of
+    Gaussians sums its pairs' u, v, a, b, c and z columns into g2d (as reduce_pairs does, in the same order;
+    columns 5–8 are zeroed), then forms the per-Gaussian pose rows as project_bwd does (the means, quats and
+    scales gradients are skipped) and their float64 chunk sums. One pass instead of a reduction kernel, the
+    projection backward and an (N, 12) sum."""
     n = means.shape[0]
     R = np.empty((3, 3), means.dtype)
     for r in range(3):
         for c in range(3):
             R[r, c] = w2c[r, c]
-    n_chunks = min(n, 64)
+    n_chunks = min(n, N_POSE_CHUNKS)         # = pose_chunks(n)
     none = np.empty((0, 3), means.dtype)
     none4 = np.empty((0, 4), means.dtype)
     for ch in prange(n_chunks):
+        for g in range(ch * n // n_chunks, (ch + 1) * n // n_chunks):
+            for k in range(10):
+                g2d[g, k] = 0
+            for q in range(g_offsets[g], g_offsets[g + 1]):
+                p = g_pairs[q]
+                for k in range(5):
+                    g2d[g, k] += pair_grads[p, k]
+                g2d[g, 9] += pair_grads[p, 9]
         _project_bwd_chunk(ch, n_chunks, means, quats, scales, w2c, R, cam, visible, cst, g2d,
                            none, none4, none, g_pose, False)
+        _sum_pose_rows(ch, n_chunks, g_pose, pose_sums)

@@ -4,7 +4,8 @@ Same semantics as ``reference.py``. Forward: projection → depth sort + countin
 per-tile compositing that keeps the final transmittance and the number of contributors per pixel.
 Backward: 3DGS reverse traversal writing one gradient row per (tile, Gaussian) pair, reduced per
 Gaussian afterwards (no atomics), then the projection backward to means, quats, scales and w2c; with a
-frozen map (tracking) pose-only variants of the backward kernels. ``warm_up()`` compiles every kernel
+frozen map (tracking) pose-only variants of the backward kernels, the per-Gaussian reduction and the
+pose sum folded into the projection backward. ``warm_up()`` compiles every kernel
 signature before a timed loop. CPU tensors only; float32 and float64.
 """
 from __future__ import annotations
@@ -154,20 +155,22 @@ class RasterizeFast(torch.autograd.Function):
                 p2d, ext, o, c, tile_offsets, tile_gids, width, height, cst, coords, bg, T, nc, gC, gD, gA,
                 pair_grads)
         g_g = np.empty((n, 10), dt)
-        (kn.reduce_pairs if full else kn.reduce_pairs_pose)(pair_grads, g_offsets, g_pairs, g_g)
         g_pose = np.empty((n, 12), dt)
+        pose_sums = np.empty((kn.pose_chunks(n), 12), np.float64)
         if full:
+            kn.reduce_pairs(pair_grads, g_offsets, g_pairs, g_g)
             g_means = np.empty((n, 3), dt)
             g_quats = np.empty((n, 4), dt)
             g_scales = np.empty((n, 3), dt)
-            kn.project_bwd(m, q, s, w, cam, visible, cst, g_g, g_means, g_quats, g_scales, g_pose)
+            kn.project_bwd(m, q, s, w, cam, visible, cst, g_g, g_means, g_quats, g_scales, g_pose, pose_sums)
             bufs = (g_means, g_quats, g_scales)
         else:
-            kn.project_bwd_pose(m, q, s, w, cam, visible, cst, g_g, g_pose)
+            kn.project_bwd_pose(m, q, s, w, cam, visible, cst, pair_grads, g_offsets, g_pairs, g_g, g_pose,
+                                pose_sums)
             bufs = ()
-        LAST_BUFFER_BYTES["backward"] = sum(a.nbytes for a in (gC, gD, gA, pair_grads, g_g, g_pose, *bufs))
-        # the two reductions in torch: numpy's float64-accumulating sums were ~1 ms here
-        gp = torch.from_numpy(g_pose).sum(0, dtype=torch.float64)
+        LAST_BUFFER_BYTES["backward"] = sum(a.nbytes for a in (gC, gD, gA, pair_grads, g_g, g_pose, pose_sums,
+                                                                *bufs))
+        gp = torch.from_numpy(pose_sums.sum(0))            # the chunks' float64 sums (64 rows at most)
         g_w2c = torch.zeros(4, 4, dtype=tdt)
         g_w2c[:3, :3] = gp[:9].reshape(3, 3)
         g_w2c[:3, 3] = gp[9:]
