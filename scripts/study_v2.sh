@@ -5,6 +5,7 @@
 #
 #   bash scripts/study_v2.sh CHUNK [extra overrides]   # run one chunk, then export
 #   bash scripts/study_v2.sh export                     # export only
+#   STUDY_EXPERIMENT=x STUDY_OUT=/tmp/x.csv bash scripts/study_v2.sh CHUNK debug=smoke   # a dry pass elsewhere
 #
 # Chunks (300 frames, seeds 0-2, the calibrated presets; 150 frames for the stressors, as the issue allows):
 #   standard                the four headline methods on synthetic/standard
@@ -23,9 +24,9 @@ ROOT=$PWD
 PY=${PY:-$ROOT/.venv/bin/python}
 export PYTHONPATH=$ROOT${PYTHONPATH:+:$PYTHONPATH}  # this checkout's code, also from a worktree beside the install
 WORK=${STUDY_DIR:-$ROOT/study_v2}          # run dirs and mlflow.db (git-ignored); the export is the record
-EXPERIMENT=rawslam-study-v2
+EXPERIMENT=${STUDY_EXPERIMENT:-rawslam-study-v2}
 export RAWSLAM_CODE_VERSION=${STUDY_CODE_VERSION:-59cadccae2a0238bc6a35d2ecf597c9b4f27accf}
-OUT=$ROOT/reports/results/synthetic_study.csv
+OUT=${STUDY_OUT:-$ROOT/reports/results/synthetic_study.csv}
 LDR=baseline_ldr,ablation_ldr_log,ablation_ldr_reinhard,ablation_ldr_reinhard_log,ablation_ldr_reinhard_log_nossim,ablation_ldr_weight_reinhard_log_nossim,ours_ldr
 HDR=vanilla_hdr,hdr_module,ablation_hdr_reinhard,ablation_hdr_reinhard_log,ablation_hdr_weight_reinhard_log,ablation_hdr_reinhard_log_ssim,ours_hdr
 mkdir -p "$WORK"

@@ -186,3 +186,15 @@ def test_profile_attributes_phases_and_changes_nothing():
         assert all(prof.seconds[phase][part] > 0 for part in profile.PARTS), (phase, prof.seconds[phase])
     ms = prof.per_iteration_ms("tracking", phase_total_s=10.0)
     assert ms["total"] == pytest.approx(1e4 / 3) and ms["bookkeeping"] < ms["total"]
+    # the kernels of each phase, each inside its part: the pose-only backward in tracking, the full one in mapping
+    assert set(prof.kernels["tracking"]) == {"project_fwd", "isect_tiles", "raster_fwd", "raster_bwd_pose",
+                                             "project_bwd_pose"}
+    assert set(prof.kernels["mapping"]) == {"project_fwd", "isect_tiles", "raster_fwd", "raster_bwd",
+                                            "reduce_pairs", "project_bwd"}
+    assert set(prof.kernels["no_grad"]) == {"project_fwd", "isect_tiles", "raster_fwd"}
+    for phase in ("tracking", "mapping"):
+        fwd = sum(v for k, v in prof.kernels[phase].items() if k in ("project_fwd", "isect_tiles", "raster_fwd"))
+        assert 0 < fwd <= prof.seconds[phase]["raster_fwd"]
+        assert 0 < sum(prof.kernels[phase].values()) - fwd <= prof.seconds[phase]["raster_bwd"]
+    k_ms = prof.kernels_per_iteration_ms("tracking")
+    assert k_ms["raster_fwd"] == pytest.approx(1e3 * prof.kernels["tracking"]["raster_fwd"] / 3)

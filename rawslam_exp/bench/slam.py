@@ -7,7 +7,8 @@ cache before the clock starts), measured for both methods in one invocation so t
 ``--profile``: also the per-phase table (``engine.render.profile``): for tracking and mapping iterations
 separately, ms per iteration in rasterizer forward, loss forward, rasterizer backward, the rest of the
 backward, optimiser step and bookkeeping (the phase's wall time minus those), iterations per frame and the
-thread setup. The hooks are perf_counter reads; FPS with ``--profile`` is within noise of FPS without.
+thread setup; and a second table with the rasterizer's numba kernels inside those parts (ms per iteration), so
+the kernels can be told from the Python and torch around them. The hooks are perf_counter reads; FPS with ``--profile`` is within noise of FPS without.
 """
 from __future__ import annotations
 
@@ -47,6 +48,7 @@ def phase_table(prof, res, n_frames: int) -> dict:
         row["iterations"] = prof.iterations[phase]
         row["iterations_per_frame"] = round(prof.iterations[phase] / max(1, n_frames), 2)
         row["renders_per_iteration"] = round(prof.renders[phase] / max(1, prof.iterations[phase]), 2)
+        row["kernels"] = {k: round(v, 3) for k, v in prof.kernels_per_iteration_ms(phase).items()}
         out[phase] = row
     out["no_grad_renders"] = {"count": prof.renders["no_grad"],
                               "ms_each": round(1e3 * prof.seconds["no_grad"]["raster_fwd"]
@@ -98,6 +100,13 @@ PROFILE_COLS = (("raster_fwd", "r.fwd"), ("loss_fwd", "loss"), ("raster_bwd", "r
                 ("total", "total"))
 
 
+#: the rasterizer's kernels in data-flow order, the pose-only backward variants in their full kernel's column
+KERNEL_COL_OF = {"project_fwd": "proj fwd", "isect_tiles": "isect", "raster_fwd": "raster fwd",
+                 "raster_bwd": "raster bwd", "raster_bwd_pose": "raster bwd", "reduce_pairs": "reduce",
+                 "project_bwd": "proj bwd", "project_bwd_pose": "proj bwd"}
+KERNEL_COLS = tuple(dict.fromkeys(KERNEL_COL_OF.values()))
+
+
 def print_profile(cases) -> None:
     table = Table(title="per-phase profile, ms per iteration (r. = rasterizer, loss = loss forward, "
                         "other = bookkeeping)")
@@ -109,6 +118,18 @@ def print_profile(cases) -> None:
             table.add_row(c["method"], c["size"], phase, *(f"{row[k]:.2f}" for k, _ in PROFILE_COLS),
                           f"{row['iterations_per_frame']:.1f}", f"{row['renders_per_iteration']:.1f}")
     console.print(table)
+    if any(c["profile"][ph].get("kernels") for c in cases for ph in ("tracking", "mapping")):
+        kt = Table(title="numba kernels of the fast rasterizer, ms per iteration (inside r.fwd and r.bwd; "
+                         "tracking runs the pose-only backward kernels)")
+        for col in ("method", "phase", *KERNEL_COLS):
+            kt.add_column(col, justify="left" if col in ("method", "phase") else "right")
+        for c in cases:
+            for phase in ("tracking", "mapping"):
+                kern = c["profile"][phase].get("kernels", {})
+                cells = {col: sum(v for k, v in kern.items() if KERNEL_COL_OF[k] == col) for col in KERNEL_COLS}
+                kt.add_row(c["method"], phase, *(f"{cells[col]:.2f}" if any(KERNEL_COL_OF[k] == col for k in kern)
+                                                 else "–" for col in KERNEL_COLS))
+        console.print(kt)
     c = cases[0]
     console.print(f"threads: torch {c['torch_threads']}, numba {c['numba_threads']} "
                   f"(layer {c['numba_threading_layer']}), OMP_WAIT_POLICY={c['omp_wait_policy'] or 'unset'}; "

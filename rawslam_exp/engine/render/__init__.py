@@ -73,7 +73,7 @@ def rasterize(means: torch.Tensor, quats: torch.Tensor, scales: torch.Tensor, op
     prof = render_profile.active()
     if prof is not None:
         phase = prof.phase_of((means, quats, scales, opacities, colors), w2c)
-        t0 = prof.render_start()
+        t0 = prof.render_start(phase)
     if impl == "fast":
         from .fast import rasterize_fast
         color, depth, alpha, visible = rasterize_fast(means, quats, scales, opacities, colors, w2c, K,

@@ -74,6 +74,16 @@ def _consts(alpha_threshold: float, dt) -> np.ndarray:
     return cst
 
 
+def _run(prof, kernel, *args, backward: bool = False):
+    """``kernel(*args)``, timed into the active profile (``bench slam --profile``) under the kernel's name."""
+    if prof is None:
+        return kernel(*args)
+    t0 = time.perf_counter()
+    out = kernel(*args)
+    prof.add_kernel(kernel.__name__, time.perf_counter() - t0, backward=backward)
+    return out
+
+
 def _np(t: torch.Tensor, dtype) -> np.ndarray:
     return np.ascontiguousarray(t.detach().numpy().astype(dtype, copy=False))
 
@@ -102,12 +112,13 @@ class RasterizeFast(torch.autograd.Function):
         rect = np.empty((n, 4), np.int32)
         visible = np.empty(n, np.bool_)
         ext = np.empty((n, 2), dt)
-        kn.project_fwd(m, q, s, o, w, cam, width, height, cst, p2d, rect, visible, ext)
+        prof = render_profile.active()
+        _run(prof, kn.project_fwd, m, q, s, o, w, cam, width, height, cst, p2d, rect, visible, ext)
         tw, th = math.ceil(width / kn.TILE), math.ceil(height / kn.TILE)
         # camera z as its IEEE bit pattern: for positive floats the integer order is the float order
         zbits = p2d[:, 5].copy().view(np.uint32 if dt == np.float32 else np.uint64).astype(np.uint64)
-        tile_offsets, tile_gids, g_offsets, g_pairs = kn.isect_tiles(
-            p2d, rect, visible, zbits, 3 if dt == np.float32 else 6, tw * th, tw)
+        tile_offsets, tile_gids, g_offsets, g_pairs = _run(
+            prof, kn.isect_tiles, p2d, rect, visible, zbits, 3 if dt == np.float32 else 6, tw * th, tw)
         coords = _coords(max(width, height), dt)
         color = np.empty((3, height, width), dt)
         depth = np.empty((1, height, width), dt)
@@ -115,8 +126,8 @@ class RasterizeFast(torch.autograd.Function):
         T = np.empty((height, width), dt)
         nc = np.empty((height, width), np.int32)
         with numba.parallel_chunksize(_TILE_CHUNK):
-            kn.raster_fwd(p2d, ext, o, c, tile_offsets, tile_gids, width, height, cst, coords, bg,
-                          color, depth[0], alpha[0], T, nc)
+            _run(prof, kn.raster_fwd, p2d, ext, o, c, tile_offsets, tile_gids, width, height, cst, coords, bg,
+                 color, depth[0], alpha[0], T, nc)
         LAST_BUFFER_BYTES["forward"] = sum(a.nbytes for a in (
             p2d, rect, visible, ext, tile_offsets, tile_gids, g_offsets, g_pairs, color, depth, alpha, T, nc))
         LAST_BUFFER_BYTES["backward"] = 0
@@ -151,22 +162,23 @@ class RasterizeFast(torch.autograd.Function):
         n_pairs = tile_gids.shape[0]
         pair_grads = np.empty((n_pairs, 10), dt)   # every row written (zeros where unused; pose-only: 0–4, 9)
         with numba.parallel_chunksize(_TILE_CHUNK):
-            (kn.raster_bwd if full else kn.raster_bwd_pose)(
-                p2d, ext, o, c, tile_offsets, tile_gids, width, height, cst, coords, bg, T, nc, gC, gD, gA,
-                pair_grads)
+            _run(prof, kn.raster_bwd if full else kn.raster_bwd_pose,
+                 p2d, ext, o, c, tile_offsets, tile_gids, width, height, cst, coords, bg, T, nc, gC, gD, gA,
+                 pair_grads, backward=True)
         g_g = np.empty((n, 10), dt)
         g_pose = np.empty((n, 12), dt)
         pose_sums = np.empty((kn.pose_chunks(n), 12), np.float64)
         if full:
-            kn.reduce_pairs(pair_grads, g_offsets, g_pairs, g_g)
+            _run(prof, kn.reduce_pairs, pair_grads, g_offsets, g_pairs, g_g, backward=True)
             g_means = np.empty((n, 3), dt)
             g_quats = np.empty((n, 4), dt)
             g_scales = np.empty((n, 3), dt)
-            kn.project_bwd(m, q, s, w, cam, visible, cst, g_g, g_means, g_quats, g_scales, g_pose, pose_sums)
+            _run(prof, kn.project_bwd, m, q, s, w, cam, visible, cst, g_g, g_means, g_quats, g_scales, g_pose,
+                 pose_sums, backward=True)
             bufs = (g_means, g_quats, g_scales)
         else:
-            kn.project_bwd_pose(m, q, s, w, cam, visible, cst, pair_grads, g_offsets, g_pairs, g_g, g_pose,
-                                pose_sums)
+            _run(prof, kn.project_bwd_pose, m, q, s, w, cam, visible, cst, pair_grads, g_offsets, g_pairs, g_g,
+                 g_pose, pose_sums, backward=True)
             bufs = ()
         LAST_BUFFER_BYTES["backward"] = sum(a.nbytes for a in (gC, gD, gA, pair_grads, g_g, g_pose, pose_sums,
                                                                 *bufs))

@@ -12,7 +12,9 @@ The phase is inferred from the render, so backbones need no change: a render und
 tensors (means, quats, scales, opacities, colours) do not require grad is a tracking render (the map is
 frozen, only the pose is optimised); one where they do is a mapping render; a render without autograd is
 counted apart (``no_grad``). A backward belongs to the phase of the renders before it, a step to the phase
-of the backward before it. An iteration is one backward. Everything else in a phase (pose folding,
+of the backward before it. An iteration is one backward. ``kernels`` splits the fast rasterizer's part further,
+per numba kernel (forward: projection, tile binning, compositing; backward: compositing backward, pair
+reduction, projection backward), so the kernels can be told from the Python and torch around them. Everything else in a phase (pose folding,
 convergence tests, densification, pruning, no-grad renders) is the caller's "bookkeeping": the phase's
 total minus the parts above.
 """
@@ -43,6 +45,8 @@ class PhaseProfile:
         self.seconds = {ph: dict.fromkeys(PARTS, 0.0) for ph in PHASES}
         self.iterations = dict.fromkeys(PHASES, 0)
         self.renders = dict.fromkeys(PHASES, 0)
+        self.kernels: dict[str, dict[str, float]] = {ph: {} for ph in PHASES}   # seconds per numba kernel
+        self._render_phase = "tracking"           # phase of the render in progress
         self._loss_since: float | None = None     # end of the last grad render, while its loss is built
         self._grad_phase = "tracking"             # phase of the last grad render
         self._bwd_phase = "tracking"              # phase of the last backward (for the step after it)
@@ -58,8 +62,9 @@ class PhaseProfile:
             return "mapping"
         return "tracking" if w2c.requires_grad else "no_grad"
 
-    def render_start(self) -> float:
+    def render_start(self, phase: str = "tracking") -> float:
         t = time.perf_counter()
+        self._render_phase = phase
         self._close_loss(t)
         return t
 
@@ -73,6 +78,11 @@ class PhaseProfile:
 
     def add_raster_backward(self, seconds: float) -> None:
         self._raster_bwd += seconds
+
+    def add_kernel(self, name: str, seconds: float, *, backward: bool = False) -> None:
+        """A numba kernel's wall time, in the phase of the render in progress (forward) or of the backward."""
+        kern = self.kernels[self._grad_phase if backward else self._render_phase]
+        kern[name] = kern.get(name, 0.0) + seconds
 
     # ---- hooks on torch
     def _close_loss(self, t: float) -> None:
@@ -109,6 +119,11 @@ class PhaseProfile:
             out["bookkeeping"] = 1e3 * (phase_total_s - sum(self.seconds[phase].values())) / n
             out["total"] = 1e3 * phase_total_s / n
         return out
+
+    def kernels_per_iteration_ms(self, phase: str) -> dict:
+        """ms per iteration of each numba kernel of the fast rasterizer in ``phase`` (no-grad renders: per render)."""
+        n = max(1, self.renders[phase] if phase == "no_grad" else self.iterations[phase])
+        return {name: 1e3 * s / n for name, s in sorted(self.kernels[phase].items())}
 
 
 @contextmanager
