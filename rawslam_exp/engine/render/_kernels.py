@@ -577,17 +577,25 @@ def raster_bwd_pose(p2d, ext, opac, colors, tile_offsets, tile_gids, width, heig
                          out_T, out_nc, g_color, g_depth, g_alpha, pair_grads, False)
 
 
+@njit(inline="always", error_model="numpy")
+def _reduce_pair_rows(g, pair_grads, g_offsets, g_pairs, out, full):
+    """out[g] = Σ of Gaussian g's pair rows, in pair order; ``full`` (constant at each call site): all ten
+    columns, else the ones raster_bwd_pose writes (u, v, a, b, c: 0–4; z: 9) with 5–8 zeroed."""
+    for k in range(10):
+        out[g, k] = 0
+    for q in range(g_offsets[g], g_offsets[g + 1]):
+        p = g_pairs[q]
+        for k in range(10 if full else 5):
+            out[g, k] += pair_grads[p, k]
+        if not full:
+            out[g, 9] += pair_grads[p, 9]
+
+
 @njit(parallel=True, cache=True, error_model="numpy")
 def reduce_pairs(pair_grads, g_offsets, g_pairs, out):
     """Sum each Gaussian's per-pair gradient rows (Gaussian-major map, so no atomics)."""
-    n = out.shape[0]
-    for g in prange(n):
-        for k in range(10):
-            out[g, k] = 0
-        for q in range(g_offsets[g], g_offsets[g + 1]):
-            p = g_pairs[q]
-            for k in range(10):
-                out[g, k] += pair_grads[p, k]
+    for g in prange(out.shape[0]):
+        _reduce_pair_rows(g, pair_grads, g_offsets, g_pairs, out, True)
 
 
 @njit(inline="always", error_model="numpy")
@@ -825,13 +833,7 @@ def project_bwd_pose(means, quats, scales, w2c, cam, visible, cst, pair_grads, g
     none4 = np.empty((0, 4), means.dtype)
     for ch in prange(n_chunks):
         for g in range(ch * n // n_chunks, (ch + 1) * n // n_chunks):
-            for k in range(10):
-                g2d[g, k] = 0
-            for q in range(g_offsets[g], g_offsets[g + 1]):
-                p = g_pairs[q]
-                for k in range(5):
-                    g2d[g, k] += pair_grads[p, k]
-                g2d[g, 9] += pair_grads[p, 9]
+            _reduce_pair_rows(g, pair_grads, g_offsets, g_pairs, g2d, False)
         _project_bwd_chunk(ch, n_chunks, means, quats, scales, w2c, R, cam, visible, cst, g2d,
                            none, none4, none, g_pose, False)
         _sum_pose_rows(ch, n_chunks, g_pose, pose_sums)
