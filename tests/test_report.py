@@ -171,8 +171,13 @@ def test_rows_without_runs_are_omitted_and_sweep_filter(main_store):
     assert {e.row.key for e in res.entries} == {"splatam_ldr", "baseline_ldr", "ours_ldr", "vanilla_hdr", "ours_hdr"}
     assert "kitchen" in res.scenes  # the other sweep's scene
     assert entry(res, "ours_hdr").per_scene.at["kitchen", "state"] == "ok"
+    # only ours_hdr ran kitchen: the other rows' means cover other scenes, and the table says so
+    note = next(n for n in res.notes if n.startswith("means over different scenes"))
+    assert note.count("has no runs on kitchen") == 4 and "Ours (HDR)" not in note.split(":", 1)[1]
+    assert note[0].upper() + note[1:] + "." in render.to_markdown(res)   # the caption says it too
     res = build_table("main", load_seed_runs(main_store, "rawslam", sweep="main"))
     assert entry(res, "ours_hdr").per_scene.at["kitchen", "state"] == "missing"
+    assert not any(n.startswith("means over different scenes") for n in res.notes)  # kitchen: no runs at all
     empty = build_table("tum", runs)
     assert empty.entries == [] and "No runs match" in render.to_markdown(empty)
 

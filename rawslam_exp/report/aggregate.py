@@ -226,5 +226,14 @@ def aggregate(spec: TableSpec, runs: pd.DataFrame, metrics: dict[str, Metric]) -
         no_runs = [s for s in scenes if all(e.per_scene.at[s, "state"] == MISSING for e in entries)]
         if no_runs:
             notes.append("no runs for " + ", ".join(no_runs))
+        # a study in progress: a row's mean over its own scenes is not comparable with a mean over others
+        partial = {f"{e.row.label} ({e.block.name})" if len(spec.blocks) > 1 else e.row.label:
+                   [s for s in scenes if s not in no_runs and e.per_scene.at[s, "state"] == MISSING]
+                   for e in entries}
+        partial = {k: v for k, v in partial.items() if v}
+        if partial:
+            notes.append("means over different scenes: " + "; ".join(f"{k} has no runs on {', '.join(v)}"
+                                                                     for k, v in partial.items())
+                         + " (compare rows within a scene)")
     return TableResult(spec=spec, metrics=metrics, dataset=dataset, scenes=scenes, entries=entries,
                        common_scenes=common, notes=notes)
