@@ -269,8 +269,7 @@ def seed_workers_for(cfg: DictConfig, n_seeds: int, budget: int) -> int:
 
     One thread per seed with the seeds side by side keeps both cores of a 2-core machine busy, where one run
     at two threads keeps about 1.4 busy (136 % CPU for the main job; its Python between the kernels is
-    single-threaded). On CUDA the
-    seeds would share one GPU, so the default stays one at a time there."""
+    single-threaded). On CUDA the seeds would share one GPU, so the default stays one at a time there."""
     n = cfg.get("seed_workers")
     if n is None:
         n = 1 if choice_str(cfg.engine.device).startswith("cuda") else budget

@@ -26,6 +26,7 @@ from rawslam_exp.threads import THREAD_VARS, usable_cores
 
 log = logging.getLogger(__name__)
 
+
 def workers_for(n_jobs: Optional[int], n_batch: int, cores: int) -> int:
     """Concurrent jobs: joblib's meaning of ``n_jobs`` (−1 all cores, −2 all but one, None one), capped by the
     batch."""

@@ -8,7 +8,8 @@ cache before the clock starts), measured for both methods in one invocation so t
 separately, ms per iteration in rasterizer forward, loss forward, rasterizer backward, the rest of the
 backward, optimiser step and bookkeeping (the phase's wall time minus those), iterations per frame and the
 thread setup; and a second table with the rasterizer's numba kernels inside those parts (ms per iteration), so
-the kernels can be told from the Python and torch around them. The hooks are perf_counter reads; FPS with ``--profile`` is within noise of FPS without.
+the kernels can be told from the Python and torch around them. The hooks are perf_counter reads; FPS with
+``--profile`` is within noise of FPS without.
 """
 from __future__ import annotations
 

@@ -777,8 +777,10 @@ def _project_bwd_chunk(ch, n_chunks, means, quats, scales, w2c, R, cam, visible,
 N_POSE_CHUNKS = 64
 
 
-def pose_chunks(n: int) -> int:
-    """Rows of the per-chunk pose sums project_bwd and project_bwd_pose write for n Gaussians."""
+@njit(cache=True)
+def pose_chunks(n):
+    """Rows of the per-chunk pose sums project_bwd and project_bwd_pose write for n Gaussians (also their chunk
+    count; compiled, so the kernels and the caller share this one definition)."""
     return min(n, N_POSE_CHUNKS)
 
 
@@ -808,7 +810,7 @@ def project_bwd(means, quats, scales, w2c, cam, visible, cst, g2d,
     for r in range(3):
         for c in range(3):
             R[r, c] = w2c[r, c]
-    n_chunks = min(n, N_POSE_CHUNKS)         # = pose_chunks(n)
+    n_chunks = pose_chunks(n)
     for ch in prange(n_chunks):
         _project_bwd_chunk(ch, n_chunks, means, quats, scales, w2c, R, cam, visible, cst, g2d,
                            g_means, g_quats, g_scales, g_pose, True)
@@ -828,7 +830,7 @@ def project_bwd_pose(means, quats, scales, w2c, cam, visible, cst, pair_grads, g
     for r in range(3):
         for c in range(3):
             R[r, c] = w2c[r, c]
-    n_chunks = min(n, N_POSE_CHUNKS)         # = pose_chunks(n)
+    n_chunks = pose_chunks(n)
     none = np.empty((0, 3), means.dtype)
     none4 = np.empty((0, 4), means.dtype)
     for ch in prange(n_chunks):

@@ -12,11 +12,11 @@ The phase is inferred from the render, so backbones need no change: a render und
 tensors (means, quats, scales, opacities, colours) do not require grad is a tracking render (the map is
 frozen, only the pose is optimised); one where they do is a mapping render; a render without autograd is
 counted apart (``no_grad``). A backward belongs to the phase of the renders before it, a step to the phase
-of the backward before it. An iteration is one backward. ``kernels`` splits the fast rasterizer's part further,
-per numba kernel (forward: projection, tile binning, compositing; backward: compositing backward, pair
-reduction, projection backward), so the kernels can be told from the Python and torch around them. Everything else in a phase (pose folding,
-convergence tests, densification, pruning, no-grad renders) is the caller's "bookkeeping": the phase's
-total minus the parts above.
+of the backward before it. An iteration is one backward. ``kernels`` splits the fast rasterizer's part
+further, per numba kernel (forward: projection, tile binning, compositing; backward: compositing backward,
+pair reduction, projection backward), so the kernels can be told from the Python and torch around them.
+Everything else in a phase (pose folding, convergence tests, densification, pruning, no-grad renders) is the
+caller's "bookkeeping": the phase's total minus the parts above.
 """
 from __future__ import annotations
 
