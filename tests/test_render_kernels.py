@@ -136,7 +136,8 @@ def test_pose_only_projection_backward_folds_reduction_and_sum(dtype, n):
     assert np.array_equal(g2d, g_ref) and np.array_equal(rows, full_rows)
     want = torch.from_numpy(rows).sum(0, dtype=torch.float64).numpy()
     assert sums.dtype == np.float64 and np.allclose(sums.sum(0), want, rtol=1e-12, atol=1e-12 * np.abs(want).max(initial=1))
-    assert np.array_equal(sums.sum(0).astype(dtype), want.astype(dtype)) or dtype == np.float64
+    if dtype == np.float32:                       # the float64 sums round to the same float32 gradient
+        assert np.array_equal(sums.sum(0).astype(dtype), want.astype(dtype))
     if n:
         assert np.abs(want).max() > 0                 # the case exercises the gradient
 

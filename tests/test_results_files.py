@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pandas as pd
+import pytest
 
 from rawslam_exp.report.study import build_synthetic_study
 
@@ -22,4 +23,9 @@ def test_the_study_export_rebuilds_the_study_from_the_file_alone(tmp_path):
     assert any(p.name == "synthetic_study.md" for p in written)
     assert "calibration, standard (300 frames)" in doc  # the verdict the standard chunk exists for
     per_preset = pd.read_csv(tmp_path / "synthetic_study" / "synthetic_ablation_per_scene.csv")
-    assert per_preset.notna().any().any()
+    # the table's cell is the mean of the file's seed runs: the LDR baseline on standard
+    cell = per_preset[(per_preset["method"] == "r1_base") & (per_preset["bitdepth"] == 8)
+                      & (per_preset["scene"] == "standard")]["ate_rmse_cm"]
+    runs_of = seed_runs[(seed_runs["params.method"] == "baseline_ldr") & (seed_runs["params.scene"] == "standard")]
+    assert len(cell) == 1 and len(runs_of) > 0
+    assert float(cell.iloc[0]) == pytest.approx(runs_of["metrics.ate_rmse_cm"].mean(), abs=1e-4)
