@@ -12,8 +12,9 @@ import pytest
 import torch
 
 from rawslam_exp.hdr.fused import BACKWARDS, _GaussianWindow, photometric_target
-from rawslam_exp.hdr.loss import (PhotometricConfig, mapping_loss, mapping_photometric_loss, rgb_boundary_mask,
-                                  ssim_map, tracking_loss, tracking_photometric_loss, tracking_pixel_weights)
+from rawslam_exp.hdr.loss import (PhotometricConfig, depth_l1, mapping_loss, mapping_photometric_loss,
+                                  rgb_boundary_mask, ssim_map, tracking_loss, tracking_photometric_loss,
+                                  tracking_pixel_weights)
 from rawslam_exp.hdr.tonemap import tonemap_for_ssim
 
 H, W = 18, 23
@@ -246,3 +247,53 @@ def test_kernel_evaluation_after_warm_up_compiles_nothing():
                     r, d, gt, depth_gt, cfg=cfg, a=a, b=b, opacity=o,  # noqa: B023
                     target=photometric_target(gt, cfg, backward="kernel")), render, opacity, depth)  # noqa: B023
     assert rec.buffer == [], [ev for _, ev in rec.buffer][:3]
+
+
+def _composed_tracking_loss(r, d, gt, depth_gt, cfg, a, b, o, target):
+    """What ``loss.tracking_loss`` computed before its one-node kernel path: the kernel photometric term, then
+    the depth term and the mix as torch ops (autograd differentiates them)."""
+    photo, stats = tracking_photometric_loss(r, gt, cfg=cfg, a=a, b=b, opacity=o, target=target)
+    op_mask = o.detach().reshape(depth_gt.shape) > cfg.depth_opacity_threshold
+    l_depth = depth_l1(d, depth_gt, op_mask, cfg.normalize)
+    loss = cfg.tracking_alpha * photo + (1.0 - cfg.tracking_alpha) * l_depth
+    return loss, {**stats, "l_depth": float(l_depth.detach()), "loss": float(loss.detach())}
+
+
+@pytest.mark.parametrize("loss,bits,ssim,normalize,clamp", CASES)
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_one_node_tracking_loss_is_the_composition_bit_for_bit(loss, bits, ssim, normalize, clamp, dtype):
+    """``tracking_loss`` with a kernel target is one node (``hdr.fused.TrackingKernel``); its value, stats and the
+    gradients of render, depth, opacity, a and b equal the composition's exactly (float32 runs track as before)."""
+    cfg = PhotometricConfig(loss=loss, bitdepth=bits, ssim_term=ssim, normalize=normalize, clamp_render=clamp)
+    gt, render, opacity, valid, depth_gt, depth = (t.to(dtype) if t.is_floating_point() else t for t in _scene(3))
+    opacity[0, 2, :6] = 0.96   # above the depth mask's 0.95, so the depth term keeps pixels
+    opacity[0, 3, :6] = 0.95   # at it (dropped: the test is strict)
+    depth[0, 2, 1] = depth_gt[2, 1]  # a zero depth residual
+    mask, w = tracking_pixel_weights(gt, cfg)
+    target = photometric_target(gt, cfg, mask=mask, weight=w, backward="kernel")
+    one = _grads(lambda r, o, d, a, b: tracking_loss(r, d, gt, depth_gt, cfg=cfg, a=a, b=b, opacity=o,
+                                                     target=target), render, opacity, depth)
+    composed = _grads(lambda r, o, d, a, b: _composed_tracking_loss(r, d, gt, depth_gt, cfg, a, b, o, target),
+                      render, opacity, depth)
+    loss_node = tracking_loss(render.clone().requires_grad_(), depth, gt, depth_gt, cfg=cfg, a=0.0, b=0.0,
+                              opacity=opacity, target=target)[0]
+    assert type(loss_node.grad_fn).__name__ == "TrackingKernelBackward"
+    assert one[0].dtype == dtype and torch.equal(one[0], composed[0]), (float(one[0]), float(composed[0]))
+    assert one[1] == composed[1]
+    for name, a, b in zip(("render", "opacity", "depth", "a", "b"), composed[2], one[2]):
+        assert b.dtype == dtype and torch.equal(a, b), (name, float((a - b).abs().max()))
+    assert float(one[2][2].abs().max()) > 0 and one[1]["l_depth"] > 0  # the depth term is not trivially off
+
+
+def test_one_node_tracking_loss_is_not_taken_for_other_configs():
+    """A target built for another config, or a per-call mask, goes the composed way (the node uses the target's)."""
+    cfg = PhotometricConfig()
+    gt, render, opacity, valid, depth_gt, depth = _scene(1)
+    target = photometric_target(gt, cfg, backward="kernel")
+    other = PhotometricConfig(tracking_alpha=0.5)
+    loss, _ = tracking_loss(render.requires_grad_(), depth, gt, depth_gt, cfg=other, a=0.0, b=0.0, opacity=opacity,
+                            target=target)
+    assert type(loss.grad_fn).__name__ != "TrackingKernelBackward"
+    loss, _ = tracking_loss(render, depth, gt, depth_gt, cfg=cfg, a=0.0, b=0.0, opacity=opacity, target=target,
+                            valid=valid)
+    assert type(loss.grad_fn).__name__ != "TrackingKernelBackward"

@@ -233,3 +233,32 @@ def exposure_grads(render, ea, b, clamp, gx, g_render, g_a, g_b):
             sb += g
         g_a[c] = sa
         g_b[c] = sb
+
+
+@njit(cache=True, error_model="numpy")
+def depth_l1_pixels(rd, gt_d, alpha, op_thr, masked_abs):
+    """MonoGS's tracking depth term per pixel (``loss.depth_l1`` with the ``opacity > 0.95`` mask of
+    ``loss.tracking_loss``): v = (gt > 0) ∧ (alpha > op_thr), masked_abs = |rd − gt|·v (what ``depth_l1`` sums).
+    Returns Σ v as a float (the kept-pixel count). No fast-math: the same IEEE operations as the torch ops, so
+    the gradient :func:`depth_l1_grad` forms from it is theirs bit for bit."""
+    one, zero = rd.dtype.type(1.0), rd.dtype.type(0.0)
+    kept = 0.0
+    for q in range(rd.shape[0]):
+        u = np.uint64(q)
+        v = one if (gt_d[u] > zero and alpha[u] > op_thr) else zero
+        masked_abs[u] = abs(rd[u] - gt_d[u]) * v
+        kept += v
+    return kept
+
+
+@njit(cache=True, error_model="numpy")
+def depth_l1_grad(rd, gt_d, alpha, op_thr, scale, g_out):
+    """∂(c·depth_l1)/∂rd = (s·v)·sgn(rd − gt), s = c / divisor, in autograd's order for
+    ``(|rd − gt|·v).sum() / n`` (the division's backward, the mask's product, then |·|'s sign): autograd's values."""
+    one, zero = rd.dtype.type(1.0), rd.dtype.type(0.0)
+    for q in range(rd.shape[0]):
+        u = np.uint64(q)
+        v = one if (gt_d[u] > zero and alpha[u] > op_thr) else zero
+        d = rd[u] - gt_d[u]
+        sg = one if d > zero else (-one if d < zero else zero)
+        g_out[u] = (scale * v) * sg

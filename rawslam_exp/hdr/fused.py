@@ -165,6 +165,23 @@ class PhotometricTarget:
         photo, l_photo, l_ssim = PhotometricKernel.apply(render, a, b, opacity, self, m, w, ms)
         return photo, l_photo, (l_ssim if self.cfg.ssim_term else None)
 
+    def fuses_tracking(self, cfg: PhotometricConfig, render_depth: Tensor, gt_depth: Tensor) -> bool:
+        """Whether :meth:`tracking_loss_of_render` applies: the kernel backward, this target's config, one depth
+        value per pixel in the target's dtype (``loss.tracking_loss`` takes the composed path otherwise)."""
+        return (self.backward == "kernel" and render_depth.numel() == gt_depth.numel() == self.gt[0].numel()
+                and render_depth.dtype == gt_depth.dtype == self.gt.dtype and cfg == self.cfg)
+
+    def tracking_loss_of_render(self, render: Tensor, render_depth: Tensor, opacity: Tensor, gt_depth: Tensor,
+                                a, b) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+        """``loss.tracking_loss`` with this target's masks as one node (:class:`TrackingKernel`):
+        ``(loss, l_photo, l_ssim, l_depth)``, the last three non-differentiable."""
+        _masks(render, self, None, None)  # the shape check
+        return TrackingKernel.apply(render, render_depth, opacity, a, b, gt_depth, self)
+
+    def tracking_stats(self, loss, l_photo, l_ssim, l_depth) -> dict:
+        """:func:`tracking_stats` of this target."""
+        return tracking_stats(self, loss, l_photo, l_ssim, l_depth)
+
     def kernel_arrays(self) -> dict:
         """The target's tensors as flat numpy arrays for :class:`PhotometricKernel` (built once; views, no copy)."""
         if self._kernel_arrays is None:
@@ -363,6 +380,58 @@ def _channel_grad(g3: np.ndarray, like, dtype) -> Tensor | None:
     return g.reshape(like.shape).to(dtype)
 
 
+def _kernel_pass(render: Tensor, a, b, opacity: Tensor | None, target: PhotometricTarget, m: Tensor | None,
+                 w: Tensor | None, ms: Tensor | None):
+    """The photometric term of a raw render by the numba kernels: ``(photo, l_photo, l_ssim)`` as Python floats
+    (float64 sums) and the gradients of ``photo`` as (render (3, H, W) ndarray, a, b, opacity (H·W,) ndarray or
+    None); a and b as :func:`_channel_grad` tensors (None where not a tensor)."""
+    cfg = target.cfg
+    arr = target.kernel_arrays()
+    C, H, W = render.shape
+    n = render.numel()
+    R = render.detach().reshape(-1).contiguous().numpy()
+    dt = R.dtype
+    ea = np.exp(_channels(a, np.float64)).astype(dt)
+    b3 = _channels(b, dt)
+
+    def plane(t):
+        return arr["ones"] if t is None else t.detach().reshape(-1).contiguous().numpy()
+
+    if m is target.mask and w is target.weight:
+        mw = arr.get("mw")
+        if mw is None:
+            mw = arr["mw"] = _mask_times_weight(plane(m), plane(w), m, w)
+    else:
+        mw = _mask_times_weight(plane(m), plane(w), m, w)
+    x, xs, gx = np.empty(n, dt), np.empty(n, dt), np.empty(n, dt)
+    go = np.empty(H * W, dt)
+    l_photo = pk.photometric_pixels(R, ea, b3, plane(opacity), arr["t_gt"], mw,
+                                    dt.type(1.0 / float(_divisor(m, n, cfg.normalize))), cfg.loss == "reinhard",
+                                    cfg.clamp_render, x, xs, gx, go)
+    l_ssim = 0.0
+    photo = l_photo
+    if cfg.ssim_term:
+        if cfg.bitdepth == 16:  # tonemap_for_ssim from the clamped x: (clamp(x, 0, 1) + ε)^(1/γ), torch's pow
+            torch.from_numpy(xs).add_(TONEMAP_EPS).pow_(1.0 / SSIM_GAMMA)
+        stack = np.empty(3 * n, dt)
+        pk.ssim_moments(xs, arr["ssim_gt"], stack)
+        filt = np.empty_like(stack)
+        pk.window_filter(stack, arr["k"], H, W, filt)
+        inv_den_s = dt.type(1.0 / float(_divisor(ms, n, cfg.normalize)))
+        l_ssim = pk.ssim_map_grads(filt, arr["mu_y"], arr["mu_y2"], arr["sigma_y2"], plane(ms), inv_den_s, stack)
+        pk.window_filter_adjoint(stack, arr["k"], H, W, filt)
+        pk.ssim_chain(filt, xs, arr["ssim_gt"], x, cfg.lam, cfg.bitdepth == 16, 1.0 / SSIM_GAMMA, TONEMAP_EPS,
+                      gx)
+        go *= dt.type(1.0 - cfg.lam)
+        photo = cfg.lam * l_ssim + (1.0 - cfg.lam) * l_photo
+    g_render = np.empty(n, dt)
+    g_a, g_b = np.empty(3), np.empty(3)
+    pk.exposure_grads(R, ea, b3, cfg.clamp_render, gx, g_render, g_a, g_b)
+    grads = (g_render.reshape(C, H, W), _channel_grad(g_a, a, render.dtype), _channel_grad(g_b, b, render.dtype),
+             None if opacity is None else go)
+    return (photo, l_photo, l_ssim), grads
+
+
 class PhotometricKernel(torch.autograd.Function):
     """``(photo, l_photo, l_ssim)`` of a raw render (3, H, W) with exposure ``a``, ``b`` (floats or tensors of 1
     or 3 values) against a :class:`PhotometricTarget`: what :class:`FusedPhotometric` computes from
@@ -374,53 +443,10 @@ class PhotometricKernel(torch.autograd.Function):
     @staticmethod
     def forward(ctx, render: Tensor, a, b, opacity: Tensor | None, target: PhotometricTarget, m: Tensor | None,
                 w: Tensor | None, ms: Tensor | None):
-        cfg = target.cfg
-        arr = target.kernel_arrays()
-        dtype = render.dtype
-        C, H, W = render.shape
-        n = render.numel()
-        R = render.detach().reshape(-1).contiguous().numpy()
-        dt = R.dtype
-        ea = np.exp(_channels(a, np.float64)).astype(dt)
-        b3 = _channels(b, dt)
-
-        def plane(t):
-            return arr["ones"] if t is None else t.detach().reshape(-1).contiguous().numpy()
-
-        if m is target.mask and w is target.weight:
-            mw = arr.get("mw")
-            if mw is None:
-                mw = arr["mw"] = _mask_times_weight(plane(m), plane(w), m, w)
-        else:
-            mw = _mask_times_weight(plane(m), plane(w), m, w)
-        x, xs, gx = np.empty(n, dt), np.empty(n, dt), np.empty(n, dt)
-        go = np.empty(H * W, dt)
-        l_photo = pk.photometric_pixels(R, ea, b3, plane(opacity), arr["t_gt"], mw,
-                                        dt.type(1.0 / float(_divisor(m, n, cfg.normalize))), cfg.loss == "reinhard",
-                                        cfg.clamp_render, x, xs, gx, go)
-        l_ssim = 0.0
-        photo = l_photo
-        if cfg.ssim_term:
-            if cfg.bitdepth == 16:  # tonemap_for_ssim from the clamped x: (clamp(x, 0, 1) + ε)^(1/γ), torch's pow
-                torch.from_numpy(xs).add_(TONEMAP_EPS).pow_(1.0 / SSIM_GAMMA)
-            stack = np.empty(3 * n, dt)
-            pk.ssim_moments(xs, arr["ssim_gt"], stack)
-            filt = np.empty_like(stack)
-            pk.window_filter(stack, arr["k"], H, W, filt)
-            inv_den_s = dt.type(1.0 / float(_divisor(ms, n, cfg.normalize)))
-            l_ssim = pk.ssim_map_grads(filt, arr["mu_y"], arr["mu_y2"], arr["sigma_y2"], plane(ms), inv_den_s, stack)
-            pk.window_filter_adjoint(stack, arr["k"], H, W, filt)
-            pk.ssim_chain(filt, xs, arr["ssim_gt"], x, cfg.lam, cfg.bitdepth == 16, 1.0 / SSIM_GAMMA, TONEMAP_EPS,
-                          gx)
-            go *= dt.type(1.0 - cfg.lam)
-            photo = cfg.lam * l_ssim + (1.0 - cfg.lam) * l_photo
-        g_render = np.empty(n, dt)
-        g_a, g_b = np.empty(3), np.empty(3)
-        pk.exposure_grads(R, ea, b3, cfg.clamp_render, gx, g_render, g_a, g_b)
-        ctx.grads = (torch.from_numpy(g_render).reshape(C, H, W), _channel_grad(g_a, a, dtype),
-                     _channel_grad(g_b, b, dtype),
-                     None if opacity is None else torch.from_numpy(go).reshape(opacity.shape))
-        out = [torch.tensor(v, dtype=dtype) for v in (photo, l_photo, l_ssim)]
+        values, (g_render, g_a, g_b, go) = _kernel_pass(render, a, b, opacity, target, m, w, ms)
+        ctx.grads = (torch.from_numpy(g_render), g_a, g_b,
+                     None if go is None else torch.from_numpy(go).reshape(opacity.shape))
+        out = [torch.tensor(v, dtype=render.dtype) for v in values]
         ctx.mark_non_differentiable(out[1], out[2])
         return tuple(out)
 
@@ -429,6 +455,73 @@ class PhotometricKernel(torch.autograd.Function):
         g_render, g_a, g_b, g_o = ctx.grads
         scaled = [None if t is None else g * t for t in (g_render, g_a, g_b, g_o)]
         return (*scaled, None, None, None, None)
+
+
+def tracking_terms(render: Tensor, depth: Tensor, alpha: Tensor, a, b, gt_depth: Tensor, target: PhotometricTarget):
+    """``loss.tracking_loss`` of a render against a kernel target, its value and gradients without autograd:
+    ``alpha·photo + (1 − alpha)·depth_l1`` with the photometric term of :func:`_kernel_pass` (``opacity`` = the
+    rendered alpha, the target's masks) and the depth residual where GT depth > 0 and alpha >
+    ``depth_opacity_threshold``.
+
+    The arithmetic is the composition's (photometric node, then the depth term and the mix as torch ops), in its
+    order: each gradient is the float product autograd forms (the mix's factors, the depth term's ``(s·v)·sgn``),
+    the depth sum is torch's, the mix is scalar arithmetic in the data dtype; ``tests/test_fused_loss.py`` checks
+    value, stats and gradients equal the composition's bit for bit in float32 and float64.
+
+    Returns ``(loss, l_photo, l_ssim, l_depth)`` as numpy scalars of the data dtype (``l_ssim`` 0 with the term
+    off) and the gradients of ``loss``: render (3, H, W), depth (H·W,), alpha (H·W,) as ndarrays, a and b as
+    tensors (None where not a tensor)."""
+    cfg = target.cfg
+    (photo, l_photo, l_ssim), (g_render, g_a, g_b, go) = _kernel_pass(
+        render, a, b, alpha, target, target.mask, target.weight, target.ssim_mask)
+    dt = g_render.dtype.type
+    rd = depth.detach().reshape(-1).contiguous().numpy()
+    gd = gt_depth.detach().reshape(-1).contiguous().numpy()
+    op = alpha.detach().reshape(-1).contiguous().numpy()
+    thr = dt(cfg.depth_opacity_threshold)
+    masked_abs = np.empty_like(rd)
+    kept = pk.depth_l1_pixels(rd, gd, op, thr, masked_abs)
+    # depth_l1 → masked_mean: the masked sum over all entries (MonoGS) or over the kept ones, torch's sum
+    den = rd.shape[0] if cfg.normalize == "all_pixels" else max(dt(kept), dt(1.0))
+    l_depth = dt(float(torch.from_numpy(masked_abs).sum() / den))
+    ta, td = dt(cfg.tracking_alpha), dt(1.0 - cfg.tracking_alpha)   # autograd's factors of the mix
+    loss = ta * dt(photo) + td * l_depth
+    g_depth = np.empty_like(rd)
+    pk.depth_l1_grad(rd, gd, op, thr, td / dt(den), g_depth)
+    g_render *= ta
+    go *= ta
+    grads = (g_render, g_depth, go, None if g_a is None else ta * g_a, None if g_b is None else ta * g_b)
+    return (loss, dt(l_photo), dt(l_ssim), l_depth), grads
+
+
+def tracking_stats(target: PhotometricTarget, loss, l_photo, l_ssim, l_depth) -> dict:
+    """The stats ``loss.tracking_loss`` reports, from :func:`tracking_terms`' values."""
+    return {"masked_fraction": target.masked_fraction, "mean_weight": target.mean_weight, "l_photo": float(l_photo),
+            "l_ssim": float(l_ssim) if target.cfg.ssim_term else None, "l_depth": float(l_depth),
+            "loss": float(loss)}
+
+
+class TrackingKernel(torch.autograd.Function):
+    """:func:`tracking_terms` as one autograd node (what ``loss.tracking_loss`` takes with a kernel target).
+
+    Why: with the photometric term one node, the rest of the objective was ~20 small torch ops and 11 autograd
+    nodes an iteration (the depth residual, its mask, the mix, the stats) on a 14,400-pixel image. Outputs:
+    loss, and the non-differentiable ``l_photo``, ``l_ssim``, ``l_depth``."""
+
+    @staticmethod
+    def forward(ctx, render: Tensor, depth: Tensor, alpha: Tensor, a, b, gt_depth: Tensor,
+                target: PhotometricTarget):
+        values, (g_render, g_depth, g_alpha, g_a, g_b) = tracking_terms(render, depth, alpha, a, b, gt_depth, target)
+        ctx.grads = (torch.from_numpy(g_render), torch.from_numpy(g_depth).reshape(depth.shape),
+                     torch.from_numpy(g_alpha).reshape(alpha.shape), g_a, g_b)
+        out = [torch.tensor(v, dtype=render.dtype) for v in values]
+        ctx.mark_non_differentiable(*out[1:])
+        return tuple(out)
+
+    @staticmethod
+    def backward(ctx, g, _g_photo, _g_ssim, _g_depth):
+        g_render, g_depth, g_alpha, g_a, g_b = ctx.grads
+        return (*(None if t is None else g * t for t in (g_render, g_depth, g_alpha, g_a, g_b)), None, None)
 
 
 def fused_photometric(x: Tensor, target: PhotometricTarget, *, opacity: Tensor | None = None,
@@ -463,3 +556,7 @@ def warm_up(dtypes=("float32",)) -> None:
         photo, _, _ = target.photometric_of_render(render, torch.zeros(1, dtype=dtype, requires_grad=True), 0.0,
                                                    opacity=opacity)
         photo.backward()
+        depth = torch.rand(1, 12, 14, generator=g, dtype=dtype).requires_grad_()
+        loss = target.tracking_loss_of_render(render, depth, opacity, torch.rand(12, 14, generator=g, dtype=dtype),
+                                              0.0, 0.0)[0]
+        loss.backward()

@@ -512,7 +512,15 @@ def tracking_loss(
 
     The depth residual is scored where GT depth is valid and the rendered opacity > 0.95 (MonoGS
     ``opacity_mask``). Stats add ``l_depth`` and ``loss``.
+
+    With a ``target`` whose backward is ``kernel`` and neither ``valid`` nor ``pixel_weights`` (the MonoGS backbone's
+    tracking loop) the whole objective is one autograd node (``hdr.fused.TrackingKernel``): the same values and
+    gradients as the composition below, bit for bit in float32 (``tests/test_fused_loss.py``).
     """
+    if (target is not None and valid is None and pixel_weights is None
+            and target.fuses_tracking(cfg, render_depth, gt_depth)):
+        loss, l_photo, l_ssim, l_depth = target.tracking_loss_of_render(render, render_depth, opacity, gt_depth, a, b)
+        return loss, target.tracking_stats(loss.detach(), l_photo, l_ssim, l_depth)
     photo, stats = tracking_photometric_loss(render, gt, cfg=cfg, a=a, b=b, opacity=opacity, valid=valid,
                                              pixel_weights=pixel_weights, target=target)
     op_mask = opacity.detach().reshape(gt_depth.shape) > cfg.depth_opacity_threshold
