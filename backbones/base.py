@@ -7,7 +7,9 @@
   (``rawslam_exp.hdr.bitdepth.alpha_threshold_for_bits``), iteration scaling (``engine.iteration_scale``), map
   construction from the ``param`` switch, per-frame bookkeeping, evaluation renders and the result;
 - helpers more than one backbone uses: the constant-velocity start and the "best pose kept" tracking loop of
-  the SplaTAM- and Gaussian-SLAM-style backbones.
+  the SplaTAM- and Gaussian-SLAM-style backbones;
+- :class:`FusedTrackingStep`: MonoGS's tracking iteration with the chain rule by hand (bit-identical to the
+  autograd loop, faster).
 
 Both of those upstream systems (spla-tam/SplaTAM ``scripts/splatam.py``, VladimirYugay/Gaussian-SLAM
 ``src/entities/tracker.py``) track the same way: start from a constant-velocity prediction, run a fixed number
@@ -31,13 +33,15 @@ import torch
 from backbones import Backbone, BackboneResult, BackboneStopped
 from rawslam_exp.config import choice_str
 from rawslam_exp.data.frame import Frame
-from rawslam_exp.engine.camera import apply_pose_delta
+from rawslam_exp.engine.camera import apply_pose_delta, se3_exp_and_jacobian
 from rawslam_exp.engine.gaussians import GaussianMap, MapLearningRates
 from rawslam_exp.engine.optim import adam
 from rawslam_exp.engine.render import RenderOutput, rasterize
+from rawslam_exp.engine.render import profile as render_profile
+from rawslam_exp.engine.render.fast import FrozenMapRenderer
 from rawslam_exp.hdr.bitdepth import alpha_threshold_for_bits, mask_thresholds
 from rawslam_exp.hdr.color import make_color_param
-from rawslam_exp.hdr.fused import PhotometricTarget, photometric_target
+from rawslam_exp.hdr.fused import PhotometricTarget, photometric_target, tracking_terms
 from rawslam_exp.hdr.loss import PhotometricConfig, mapping_photometric_loss, rgb_boundary_mask, tracking_pixel_weights
 
 
@@ -370,3 +374,67 @@ class GaussianBackboneBase(Backbone):
                               tracking_s=self.tracking_s, mapping_s=self.mapping_s, frame_log=self.log,
                               early_stop_reason=self.early_stop, finite=finite, extra=self._extra(),
                               metrics=self._run_metrics())
+
+
+# ------------------------------------------------------------------------------------------------ fused tracking
+class FusedTrackingStep:
+    """One frame's tracking iterations against a frozen map: :meth:`loss_and_grads` evaluates the loss at the
+    view's current pose increment and sets the ``.grad`` of the view's leaves, as ``loss.backward()`` would:
+    MonoGS's tracking iteration with the chain rule applied by hand instead of by autograd (issue 14).
+
+    Why: with the map frozen, an iteration is pose → render → loss → pose gradient → Adam step, and every piece
+    of it is already one kernel or a handful of float64 NumPy operations; autograd's graph around them (nodes
+    for the pose exponential, the product with the pose, the rasterizer and the loss, and the map converted to
+    numpy on every render) took 0.3–0.4 ms of a 7 ms iteration (``bench slam --profile``, 2026-12-20). This
+    calls the same functions in the same order and forms each gradient as the autograd node it replaces does:
+
+    - the posed camera ``exp(tau)·w2c`` with ``camera.se3_exp_and_jacobian`` (``se3_exp_analytic``'s forward);
+    - the render and its pose-only backward with ``engine.render.fast.FrozenMapRenderer`` (``RasterizeFast``'s
+      kernels);
+    - the loss and its image gradients with ``hdr.fused.tracking_terms`` (``TrackingKernel``'s);
+    - the left factor's gradient of the matrix product as torch's ``mm`` backward forms it (``g · w2cᵀ``), then
+      the exponential's Jacobian (``_SE3ExpAnalytic.backward``), split into the translation and rotation leaves as
+      ``torch.cat``'s backward splits it.
+
+    So the gradients handed to the optimiser, and the trajectory, are the autograd loop's bit for bit
+    (``tests/test_fused_tracking.py``). It applies where that loop's loss is ``TrackingKernel`` (a kernel
+    photometric target, ``engine.photometric_backward=kernel``) and the renderer is ``impl=fast``; elsewhere the
+    backbone keeps the autograd loop.
+    """
+
+    def __init__(self, acts: dict, K: torch.Tensor, width: int, height: int, alpha_threshold: float,
+                 target: PhotometricTarget, gt_depth: torch.Tensor):
+        self.renderer = FrozenMapRenderer(acts["means"], acts["quats"], acts["scales"], acts["opacities"],
+                                          acts["colors"], K, width, height, alpha_threshold)
+        self.target, self.gt_depth = target, gt_depth
+        self.width, self.height = int(width), int(height)
+
+    @staticmethod
+    def applies(impl: str, acts: dict, target: PhotometricTarget, cfg, gt_depth: torch.Tensor) -> bool:
+        """Whether the autograd loop's loss would be ``TrackingKernel`` on the fast CPU renderer."""
+        means = acts["means"]
+        return (impl == "fast" and means.device.type == "cpu" and means.dtype == gt_depth.dtype
+                and target.fuses_tracking(cfg, gt_depth, gt_depth))
+
+    def loss_and_grads(self, view) -> tuple[float, dict]:
+        """``tracking_loss`` at ``view``'s pose (``exp(tau)·w2c``) and its gradients into ``view.trans``,
+        ``view.rot``, ``view.a`` and ``view.b`` (those that require grad). Returns (loss, stats)."""
+        tau = torch.cat([view.trans, view.rot])            # View.tau()
+        E, jac = se3_exp_and_jacobian(tau)
+        w2c = E @ view.w2c
+        color, depth, alpha, _ = self.renderer.forward(w2c)
+        as_t = torch.from_numpy
+        values, (g_color, g_depth, g_alpha, g_a, g_b) = tracking_terms(
+            as_t(color), as_t(depth), as_t(alpha), view.a, view.b, self.gt_depth, self.target)
+        prof = render_profile.active()
+        t0 = time.perf_counter()
+        g_w2c = self.renderer.backward_w2c(g_color, g_depth, g_alpha)
+        t_raster = time.perf_counter() - t0
+        g_E = g_w2c.mm(view.w2c.t())                       # mm's backward for its left factor
+        g_tau = torch.from_numpy(jac @ g_E.detach().to(torch.float64).numpy().reshape(16)).to(tau.dtype)
+        for leaf, g in ((view.trans, g_tau[:3]), (view.rot, g_tau[3:]), (view.a, g_a), (view.b, g_b)):
+            if leaf.requires_grad:
+                leaf.grad = g.reshape(leaf.shape)
+        if prof is not None:
+            prof.backward_done(t0, t_raster)
+        return values[0], self.target.tracking_stats(*values)

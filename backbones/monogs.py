@@ -21,6 +21,7 @@ colour refinement before its rendering evaluation (26000 iterations) is off unle
 """
 from __future__ import annotations
 
+import math
 import time
 from typing import Any
 
@@ -28,7 +29,7 @@ import numpy as np
 import torch
 
 from backbones import BackboneStopped
-from backbones.base import GaussianBackboneBase, View
+from backbones.base import FusedTrackingStep, GaussianBackboneBase, View
 from rawslam_exp.config import choice_str
 from rawslam_exp.data.frame import Frame
 from rawslam_exp.engine.camera import c2w_to_w2c, w2c_to_c2w
@@ -252,17 +253,25 @@ class MonoGSBackbone(GaussianBackboneBase):
                              lambda: photometric_target(view.image, self.pcfg, mask=mask, weight=weight))
         with torch.no_grad():
             acts = {k: v.detach() for k, v in self.map.activated().items()}
+        # the same iteration with the chain rule by hand where the loss is one kernel node (bit-identical)
+        fused = (FusedTrackingStep(acts, self.K, self.W, self.H, self.alpha_threshold, target, view.depth)
+                 if FusedTrackingStep.applies(self.impl, acts, target, self.pcfg, view.depth) else None)
+        converged = float(tr.converged_threshold)
         stats, out, iters = {}, None, 0
         for iters in range(1, self._iters(tr.iters) + 1):
-            out = self._render(self.map, view.posed_w2c(), acts)
-            loss, stats = tracking_loss(out.color, out.depth, view.image, view.depth, cfg=self.pcfg, a=view.a,
-                                        b=view.b, opacity=out.alpha, target=target)
-            if not torch.isfinite(loss):
-                raise BackboneStopped(f"non-finite tracking loss at frame {view.index}")
             opt.zero_grad(set_to_none=True)
-            loss.backward()
+            if fused is not None:
+                loss, stats = fused.loss_and_grads(view)
+            else:
+                out = self._render(self.map, view.posed_w2c(), acts)
+                loss, stats = tracking_loss(out.color, out.depth, view.image, view.depth, cfg=self.pcfg, a=view.a,
+                                            b=view.b, opacity=out.alpha, target=target)
+            if not (math.isfinite(loss) if fused is not None else bool(torch.isfinite(loss))):
+                raise BackboneStopped(f"non-finite tracking loss at frame {view.index}")
+            if fused is None:
+                loss.backward()
             opt.step()
-            if view.fold_increment() < float(tr.converged_threshold):
+            if view.fold_increment() < converged:
                 break
         if not bool(torch.isfinite(view.w2c).all()):
             raise BackboneStopped(f"non-finite pose at frame {view.index}")

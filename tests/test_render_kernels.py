@@ -107,17 +107,13 @@ def test_pose_only_projection_backward_folds_reduction_and_sum(dtype, n):
     *inputs, K = make_scene(max(n, 1), 64, 48, tdt, seed=n)
     inputs = [t[:n] if i < 5 else t for i, t in enumerate(inputs)]
 
-    class _Ctx:                                   # the forward's state without autograd
-        def save_for_backward(self, *_):
-            pass
-
-        def mark_non_differentiable(self, *_):
-            pass
-
-    ctx = _Ctx()
-    fast.RasterizeFast.forward(ctx, *inputs, torch.zeros(3, dtype=tdt), K, 64, 48, 1 / 255)
-    (m, q, s, w, o, c, bg, cam, cst, p2d, ext, visible, tile_offsets, tile_gids, g_offsets, g_pairs,
-     coords, T, nc, width, height, _) = ctx.np_state
+    m, q, s, o, c = fast.numpy_inputs(*inputs[:5], dtype)
+    *_, st = fast.forward_arrays(m, q, s, o, c, inputs[5].numpy().astype(dtype), np.zeros(3, dtype),
+                                 fast._cam_params(K, 64, 48, tdt), fast._consts(1 / 255, dtype), 64, 48)
+    (w, bg, cam, cst, p2d, ext, visible, tile_offsets, tile_gids, g_offsets, g_pairs, coords, T, nc, width,
+     height) = (getattr(st, k) for k in ("w", "bg", "cam", "cst", "p2d", "ext", "visible", "tile_offsets",
+                                         "tile_gids", "g_offsets", "g_pairs", "coords", "T", "nc", "width",
+                                         "height"))
     rng = np.random.default_rng(n)
     gC, gD, gA = (rng.standard_normal(shape).astype(dtype) for shape in ((3, 48, 64), (48, 64), (48, 64)))
     pair_grads = np.empty((tile_gids.shape[0], 10), dtype)

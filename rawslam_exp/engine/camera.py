@@ -10,7 +10,8 @@ import math
 import numpy as np
 import torch
 
-__all__ = ["skew", "so3_exp", "se3_exp", "se3_exp_analytic", "apply_pose_delta", "c2w_to_w2c", "w2c_to_c2w"]
+__all__ = ["skew", "so3_exp", "se3_exp", "se3_exp_analytic", "se3_exp_and_jacobian", "apply_pose_delta", "c2w_to_w2c",
+           "w2c_to_c2w"]
 
 # Below these squared angles the Rodrigues coefficients use their Taylor series (to θ⁶): that avoids 0/0
 # at θ = 0 and the cancellation in 1 − cos θ and θ − sin θ, which in float32 is large for small θ. The
@@ -151,6 +152,14 @@ class _SE3ExpAnalytic(torch.autograd.Function):
     def backward(ctx, g: torch.Tensor) -> torch.Tensor:
         gt = ctx.jac @ g.detach().to("cpu", torch.float64).numpy().reshape(16)
         return torch.from_numpy(gt).to(device=g.device, dtype=g.dtype)
+
+
+def se3_exp_and_jacobian(tau: torch.Tensor) -> tuple[torch.Tensor, np.ndarray]:
+    """exp of the increment ``tau`` (6,) in its dtype and the (6, 16) float64 Jacobian, computed as
+    :func:`se3_exp_analytic`'s forward computes them (for a caller that applies the chain rule itself: the
+    MonoGS tracking step without autograd, ``backbones.base.FusedTrackingStep``)."""
+    T, jac = _se3_exp_f64(tau.detach().to("cpu", torch.float64).numpy(), jacobian=True)
+    return torch.from_numpy(T.copy()).to(device=tau.device, dtype=tau.dtype), jac
 
 
 def se3_exp_analytic(tau: torch.Tensor) -> torch.Tensor:

@@ -104,6 +104,17 @@ class PhaseProfile:
             self.iterations[phase] += 1
             self._bwd_phase = phase
 
+    def backward_done(self, t0: float, raster_seconds: float) -> None:
+        """A backward formed without autograd (the fused tracking step) that began at ``t0``, of which
+        ``raster_seconds`` in the rasterizer: counted as :meth:`backward` counts one."""
+        t = time.perf_counter()
+        self._close_loss(t0)
+        phase = self._grad_phase
+        self.seconds[phase]["raster_bwd"] += raster_seconds
+        self.seconds[phase]["backward_rest"] += (t - t0) - raster_seconds
+        self.iterations[phase] += 1
+        self._bwd_phase = phase
+
     def step_pre(self, *_args) -> None:
         self._step_t0 = time.perf_counter()
 
