@@ -297,3 +297,24 @@ def test_one_node_tracking_loss_is_not_taken_for_other_configs():
     loss, _ = tracking_loss(render, depth, gt, depth_gt, cfg=cfg, a=0.0, b=0.0, opacity=opacity, target=target,
                             valid=valid)
     assert type(loss.grad_fn).__name__ != "TrackingKernelBackward"
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+@pytest.mark.parametrize("shape", [(90, 160), (18, 23), (12, 14), (13, 11), (11, 12), (40, 17)])
+def test_eleven_tap_window_kernels_are_the_general_ones_bit_for_bit(shape, dtype):
+    """The unrolled 11-tap SSIM window and its adjoint (the path every run takes) against the general tap-outer
+    kernels, on the 9-map stacks they filter: the same values exactly, border rows and columns included."""
+    import numpy as np
+
+    from rawslam_exp.hdr import _photometric_kernels as pk
+
+    H_, W_ = shape
+    k = _GaussianWindow(torch.zeros(1, dtype=dtype)).k.numpy()
+    assert k.shape == (11,)
+    stack = (np.random.default_rng(H_ * W_).random(9 * H_ * W_) - 0.3).astype(k.dtype)
+    for general, eleven in ((pk.window_filter, pk.window_filter_11),
+                            (pk.window_filter_adjoint, pk.window_filter_adjoint_11)):
+        want, got = np.empty_like(stack), np.full_like(stack, np.nan)
+        general(stack, k, H_, W_, want)
+        eleven(stack, k, H_, W_, got)
+        assert np.array_equal(got, want), (general.__name__, float(np.nanmax(np.abs(got - want))))

@@ -16,9 +16,11 @@ Arithmetic is in the images' dtype (float32 in runs, as the torch path), sums in
 indices (no negative-index wraparound code), ``fastmath`` contraction and reassociation (FMAs, vector
 reductions; no ``nnan``/``ninf``, so comparisons keep their IEEE meaning), ``error_model="numpy"`` (no
 zero-divisor branch), selects instead of branches, and no transcendental in a pixel loop (the 16-bit SSIM
-tonemap's power is torch's vectorised ``pow``, in place between the kernels). The SSIM window is ``loss.ssim_map``'s: reflect pad,
-an 11-tap Gaussian along rows, then along columns; both passes and their adjoints are tap-outer, pixel-inner
-row updates, and the nine maps run in parallel.
+tonemap's power is torch's vectorised ``pow``, in place between the kernels). The SSIM window is ``loss.ssim_map``'s:
+reflect pad, an 11-tap Gaussian along rows, then along columns. :func:`window_filter` and its adjoint are tap-outer,
+pixel-inner row updates for any window; ``window_filter_11`` and ``window_filter_adjoint_11`` form the same sums
+in the same order for the 11-tap window as one fused multiply-add chain per output, vectorised across the row,
+and equal them bit for bit (``tests/test_fused_loss.py``). The nine maps run in parallel.
 """
 from __future__ import annotations
 
@@ -101,6 +103,154 @@ def window_filter_adjoint(g, k, H, W, out):
             for u in range(p):        # padded u < p read column p − u; padded W + 2p − 1 − u read W − 1 − p + u
                 out[o0 + p - u] += row[u]
                 out[o0 + W - 1 - p + u] += row[W + 2 * p - 1 - u]
+
+
+@njit(parallel=True, cache=True, fastmath=FM, error_model="numpy")
+def window_filter_11(src, k, H, W, out):
+    """:func:`window_filter` for the 11-tap SSIM window, the same sums in the same order (bit for bit): each
+    output is one chain of 11 fused multiply-adds over the taps, vectorised across the row, instead of 11 passes
+    that load and store the partial sums (2–2.5× faster at 160×90)."""
+    p = 5
+    k0, k1, k2, k3, k4, k5, k6, k7, k8, k9, k10 = k[0], k[1], k[2], k[3], k[4], k[5], k[6], k[7], k[8], k[9], k[10]
+    n_maps = src.shape[0] // (H * W)
+    for c in prange(n_maps):
+        base = c * H * W
+        row = np.empty(W + 2 * p, src.dtype)
+        tmp = np.empty(H * W, src.dtype)
+        for i in range(H):
+            r0 = base + i * W
+            for u in range(W + 2 * p):
+                row[u] = src[r0 + _reflect(u - p, W)]
+            t0 = np.uint64(i * W)
+            for x in range(W):
+                v = np.uint64(x)
+                acc = k0 * row[v]
+                acc += k1 * row[v + np.uint64(1)]
+                acc += k2 * row[v + np.uint64(2)]
+                acc += k3 * row[v + np.uint64(3)]
+                acc += k4 * row[v + np.uint64(4)]
+                acc += k5 * row[v + np.uint64(5)]
+                acc += k6 * row[v + np.uint64(6)]
+                acc += k7 * row[v + np.uint64(7)]
+                acc += k8 * row[v + np.uint64(8)]
+                acc += k9 * row[v + np.uint64(9)]
+                acc += k10 * row[v + np.uint64(10)]
+                tmp[t0 + v] = acc
+        for i in range(H):
+            q0 = np.uint64(_reflect(i - 5, H) * W)
+            q1 = np.uint64(_reflect(i - 4, H) * W)
+            q2 = np.uint64(_reflect(i - 3, H) * W)
+            q3 = np.uint64(_reflect(i - 2, H) * W)
+            q4 = np.uint64(_reflect(i - 1, H) * W)
+            q5 = np.uint64(_reflect(i, H) * W)
+            q6 = np.uint64(_reflect(i + 1, H) * W)
+            q7 = np.uint64(_reflect(i + 2, H) * W)
+            q8 = np.uint64(_reflect(i + 3, H) * W)
+            q9 = np.uint64(_reflect(i + 4, H) * W)
+            q10 = np.uint64(_reflect(i + 5, H) * W)
+            o0 = np.uint64(base + i * W)
+            for x in range(W):
+                v = np.uint64(x)
+                acc = k0 * tmp[q0 + v]
+                acc += k1 * tmp[q1 + v]
+                acc += k2 * tmp[q2 + v]
+                acc += k3 * tmp[q3 + v]
+                acc += k4 * tmp[q4 + v]
+                acc += k5 * tmp[q5 + v]
+                acc += k6 * tmp[q6 + v]
+                acc += k7 * tmp[q7 + v]
+                acc += k8 * tmp[q8 + v]
+                acc += k9 * tmp[q9 + v]
+                acc += k10 * tmp[q10 + v]
+                out[o0 + v] = acc
+
+
+@njit(cache=True, fastmath={"contract"}, error_model="numpy")
+def _border_row(tmp, r0, k, W, row):
+    """row[u] for the padded columns the border outputs read (u ≤ 2p, u ≥ W − 1), tap-outer as the scatter
+    accumulates them: independent chains across u, branch-free ranges (a select would split the fma)."""
+    p = 5
+    for u in range(2 * p + 1):
+        row[u] = 0.0
+    lo2 = max(W - 1, 2 * p + 1)                 # the right block, where it does not overlap the left one
+    for u in range(lo2, W + 2 * p):
+        row[u] = 0.0
+    for t in range(11):
+        kt = k[t]
+        for u in range(t, min(2 * p, t + W - 1) + 1):
+            row[u] += kt * tmp[r0 + np.uint64(u - t)]
+        for u in range(max(lo2, t), t + W):
+            row[u] += kt * tmp[r0 + np.uint64(u - t)]
+
+
+@njit(parallel=True, cache=True, fastmath=FM, error_model="numpy")
+def window_filter_adjoint_11(g, k, H, W, out):
+    """:func:`window_filter_adjoint` for the 11-tap window, bit for bit: rows and columns whose sum is the plain
+    11-tap chain (no reflected or missing tap, no border fold) are that chain in the scatter's order (source row
+    ascending for Vᵀ, tap ascending for Hᵀ); the border rows and columns go through the scatter itself."""
+    p = 5
+    K = 11
+    k0, k1, k2, k3, k4, k5, k6, k7, k8, k9, k10 = k[0], k[1], k[2], k[3], k[4], k[5], k[6], k[7], k[8], k[9], k[10]
+    n_maps = g.shape[0] // (H * W)
+    for c in prange(n_maps):
+        base = c * H * W
+        tmp = np.empty(H * W, g.dtype)
+        # Vᵀ, rows whose sum has the 11 direct terms only: in the scatter's order (source row ascending)
+        for j in range(p + 1, H - 1 - p):
+            s0 = np.uint64(base + (j - p) * W)
+            t0 = np.uint64(j * W)
+            w_ = np.uint64(W)
+            for x in range(W):
+                v = s0 + np.uint64(x)
+                acc = k10 * g[v]
+                acc += k9 * g[v + w_]
+                acc += k8 * g[v + np.uint64(2) * w_]
+                acc += k7 * g[v + np.uint64(3) * w_]
+                acc += k6 * g[v + np.uint64(4) * w_]
+                acc += k5 * g[v + np.uint64(5) * w_]
+                acc += k4 * g[v + np.uint64(6) * w_]
+                acc += k3 * g[v + np.uint64(7) * w_]
+                acc += k2 * g[v + np.uint64(8) * w_]
+                acc += k1 * g[v + np.uint64(9) * w_]
+                acc += k0 * g[v + np.uint64(10) * w_]
+                tmp[t0 + np.uint64(x)] = acc
+        # the border rows (reflected or missing terms): the scatter itself, restricted to them
+        for j in range(H):
+            if j < p + 1 or j >= H - 1 - p:
+                for x in range(W):
+                    tmp[j * W + x] = 0.0
+        for i in range(H):
+            for t in range(K):
+                j = _reflect(i + t - p, H)
+                if j < p + 1 or j >= H - 1 - p:
+                    _axpy(k[t], g, base + i * W, tmp, j * W, W)
+        row = np.empty(W + 2 * p, g.dtype)
+        for i in range(H):
+            r0 = np.uint64(i * W)
+            o0 = np.uint64(base + i * W)
+            # Hᵀ, columns with the 11 terms and no border fold, in the scatter's order (tap ascending)
+            for x in range(p + 1, W - 1 - p):
+                v = r0 + np.uint64(x)
+                acc = k0 * tmp[v + np.uint64(5)]
+                acc += k1 * tmp[v + np.uint64(4)]
+                acc += k2 * tmp[v + np.uint64(3)]
+                acc += k3 * tmp[v + np.uint64(2)]
+                acc += k4 * tmp[v + np.uint64(1)]
+                acc += k5 * tmp[v]
+                acc += k6 * tmp[v - np.uint64(1)]
+                acc += k7 * tmp[v - np.uint64(2)]
+                acc += k8 * tmp[v - np.uint64(3)]
+                acc += k9 * tmp[v - np.uint64(4)]
+                acc += k10 * tmp[v - np.uint64(5)]
+                out[o0 + np.uint64(x)] = acc
+            # the padded row where the border columns read it, then the original fold
+            _border_row(tmp, r0, k, W, row)
+            for x in range(W):
+                if x < p + 1 or x >= W - 1 - p:
+                    out[o0 + np.uint64(x)] = row[p + x]
+            for u in range(p):
+                out[o0 + np.uint64(p - u)] += row[u]
+                out[o0 + np.uint64(W - 1 - p + u)] += row[W + 2 * p - 1 - u]
 
 
 @njit(cache=True, fastmath=FM, error_model="numpy")

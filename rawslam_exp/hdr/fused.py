@@ -416,10 +416,11 @@ def _kernel_pass(render: Tensor, a, b, opacity: Tensor | None, target: Photometr
         stack = np.empty(3 * n, dt)
         pk.ssim_moments(xs, arr["ssim_gt"], stack)
         filt = np.empty_like(stack)
-        pk.window_filter(stack, arr["k"], H, W, filt)
+        eleven = arr["k"].shape[0] == 11   # the SSIM window: its unrolled kernels (the same sums, bit for bit)
+        (pk.window_filter_11 if eleven else pk.window_filter)(stack, arr["k"], H, W, filt)
         inv_den_s = dt.type(1.0 / float(_divisor(ms, n, cfg.normalize)))
         l_ssim = pk.ssim_map_grads(filt, arr["mu_y"], arr["mu_y2"], arr["sigma_y2"], plane(ms), inv_den_s, stack)
-        pk.window_filter_adjoint(stack, arr["k"], H, W, filt)
+        (pk.window_filter_adjoint_11 if eleven else pk.window_filter_adjoint)(stack, arr["k"], H, W, filt)
         pk.ssim_chain(filt, xs, arr["ssim_gt"], x, cfg.lam, cfg.bitdepth == 16, 1.0 / SSIM_GAMMA, TONEMAP_EPS,
                       gx)
         go *= dt.type(1.0 - cfg.lam)
