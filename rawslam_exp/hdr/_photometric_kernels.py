@@ -44,6 +44,13 @@ def _reflect(j, n):
     return j
 
 
+@njit(inline="always")
+def _padded_row(src, r0, W, p, row):
+    """row = src[r0 : r0 + W] with p reflected columns on each side (``loss.ssim_map``'s reflect pad)."""
+    for u in range(W + 2 * p):
+        row[u] = src[r0 + _reflect(u - p, W)]
+
+
 @njit(inline="always", fastmath=FM, error_model="numpy")
 def _axpy(a, src, s0, dst, d0, n):
     """dst[d0 + x] += a·src[s0 + x], x < n (a vector loop)."""
@@ -65,8 +72,7 @@ def window_filter(src, k, H, W, out):
         tmp = np.empty(H * W, src.dtype)
         for i in range(H):
             r0 = base + i * W
-            for u in range(W + 2 * p):
-                row[u] = src[r0 + _reflect(u - p, W)]
+            _padded_row(src, r0, W, p, row)
             for x in range(W):
                 tmp[i * W + x] = 0.0
             for t in range(K):
@@ -118,9 +124,7 @@ def window_filter_11(src, k, H, W, out):
         row = np.empty(W + 2 * p, src.dtype)
         tmp = np.empty(H * W, src.dtype)
         for i in range(H):
-            r0 = base + i * W
-            for u in range(W + 2 * p):
-                row[u] = src[r0 + _reflect(u - p, W)]
+            _padded_row(src, base + i * W, W, p, row)
             t0 = np.uint64(i * W)
             for x in range(W):
                 v = np.uint64(x)
