@@ -318,3 +318,31 @@ def test_eleven_tap_window_kernels_are_the_general_ones_bit_for_bit(shape, dtype
         general(stack, k, H_, W_, want)
         eleven(stack, k, H_, W_, got)
         assert np.array_equal(got, want), (general.__name__, float(np.nanmax(np.abs(got - want))))
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_tonemap_epsilon_in_the_kernel_is_torchs_add(dtype):
+    """The 16-bit SSIM tonemap's + ε, formed in ``photometric_pixels`` (``xc_add``), equals torch's
+    ``clamp(x, 0, 1).add_(ε)`` bit for bit (what the kernel path did before), and without ``xc_add`` xc is the
+    plain clamp."""
+    import numpy as np
+
+    from rawslam_exp.hdr import _photometric_kernels as pk
+    from rawslam_exp.hdr.tonemap import TONEMAP_EPS
+
+    g = torch.Generator().manual_seed(3)
+    render = (torch.rand(3 * 40 * 17, generator=g, dtype=dtype) * 1.4 - 0.2)
+    render[:5] = torch.tensor([0.0, -0.0, 1.0, 1e-9, -1e-30], dtype=dtype)
+    R = render.numpy()
+    dt = R.dtype
+    ones = np.ones(40 * 17, dt)
+    for clamp in (True, False):
+        outs = {}
+        for add in (True, False):
+            x, xc, gx, go = np.empty_like(R), np.empty_like(R), np.empty_like(R), np.empty_like(ones)
+            pk.photometric_pixels(R, np.ones(3, dt), np.zeros(3, dt), ones, R.copy(), ones, dt.type(1.0), True,
+                                  clamp, add, TONEMAP_EPS, x, xc, gx, go)
+            outs[add] = xc
+        plain = torch.from_numpy(R).clamp(0.0, 1.0)
+        assert np.array_equal(outs[False], plain.numpy())
+        assert np.array_equal(outs[True], plain.clone().add_(TONEMAP_EPS).numpy())

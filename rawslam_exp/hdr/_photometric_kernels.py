@@ -258,15 +258,18 @@ def window_filter_adjoint_11(g, k, H, W, out):
 
 
 @njit(cache=True, fastmath=FM, error_model="numpy")
-def photometric_pixels(render, ea, b, opac, t_gt, mw, inv_den, reinhard, clamp, x_out, xc_out, gx_out, go_out):
+def photometric_pixels(render, ea, b, opac, t_gt, mw, inv_den, reinhard, clamp, xc_add, xc_eps, x_out, xc_out,
+                       gx_out, go_out):
     """The L1 / L1-Reinhard part. x = ea·render + b (per channel), clamped to [0, 1] with ``clamp``;
     r = o·(w·m)·|T(x) − T_gt| (``mw`` = w·m per pixel). Writes x, xc = clamp(x, 0, 1) (what the SSIM tonemap
-    starts from), gx = ∂(Σ r / den)/∂x (x after the clamp: :func:`exposure_grads` applies the clamp's gradient)
+    starts from; with ``xc_add``, plus ``xc_eps``: the 16-bit tonemap's ε, the float add torch's ``add_``
+    makes), gx = ∂(Σ r / den)/∂x (x after the clamp: :func:`exposure_grads` applies the clamp's gradient)
     and go = ∂(Σ r / den)/∂o. Returns Σ r / den."""
     P = opac.shape[0]
     C = render.shape[0] // P
     one = render.dtype.type(1.0)
     zero = render.dtype.type(0.0)
+    eps = render.dtype.type(xc_eps)
     total = 0.0
     for q in range(P):
         go_out[np.uint64(q)] = zero
@@ -280,7 +283,8 @@ def photometric_pixels(render, ea, b, opac, t_gt, mw, inv_den, reinhard, clamp, 
             if clamp:
                 xv = min(max(xv, zero), one)
             x_out[j] = xv
-            xc_out[j] = min(max(xv, zero), one)
+            xc = min(max(xv, zero), one)
+            xc_out[j] = xc + eps if xc_add else xc
             tx = xv / (one + xv) if reinhard else xv
             dt = one / ((one + xv) * (one + xv)) if reinhard else one
             d = tx - t_gt[j]

@@ -405,14 +405,17 @@ def _kernel_pass(render: Tensor, a, b, opacity: Tensor | None, target: Photometr
         mw = _mask_times_weight(plane(m), plane(w), m, w)
     x, xs, gx = np.empty(n, dt), np.empty(n, dt), np.empty(n, dt)
     go = np.empty(H * W, dt)
+    # tonemap_for_ssim from the clamped x, (clamp(x, 0, 1) + ε)^(1/γ): the + ε in photometric_pixels (as a torch
+    # add_ it woke torch's thread pool, ~50 µs with the passive OpenMP wait), the power torch's pow
+    tonemap16 = cfg.ssim_term and cfg.bitdepth == 16
     l_photo = pk.photometric_pixels(R, ea, b3, plane(opacity), arr["t_gt"], mw,
                                     dt.type(1.0 / float(_divisor(m, n, cfg.normalize))), cfg.loss == "reinhard",
-                                    cfg.clamp_render, x, xs, gx, go)
+                                    cfg.clamp_render, tonemap16, TONEMAP_EPS, x, xs, gx, go)
     l_ssim = 0.0
     photo = l_photo
     if cfg.ssim_term:
-        if cfg.bitdepth == 16:  # tonemap_for_ssim from the clamped x: (clamp(x, 0, 1) + ε)^(1/γ), torch's pow
-            torch.from_numpy(xs).add_(TONEMAP_EPS).pow_(1.0 / SSIM_GAMMA)
+        if tonemap16:
+            torch.from_numpy(xs).pow_(1.0 / SSIM_GAMMA)
         stack = np.empty(3 * n, dt)
         pk.ssim_moments(xs, arr["ssim_gt"], stack)
         filt = np.empty_like(stack)
