@@ -4,6 +4,11 @@ vanilla-HDR.
 FPS = frames / (tracking + mapping wall time), JIT excluded (the kernels are compiled or loaded from numba's
 cache before the clock starts), measured for both methods in one invocation so their ratio is fair.
 
+``--repeats N``: each method N times, in ABBA order (methods forward in even rounds, reversed in odd ones, so a
+machine that speeds up or slows down over the invocation affects both alike); the summary is each method's
+median FPS and the median of the per-round ours/vanilla ratios (each round's two runs are adjacent in time).
+On a shared VM a single run's FPS moves by 10–40 % within minutes (README, "Speed").
+
 ``--profile``: also the per-phase table (``engine.render.profile``): for tracking and mapping iterations
 separately, ms per iteration in rasterizer forward, loss forward, rasterizer backward, the rest of the
 backward, optimiser step and bookkeeping (the phase's wall time minus those), iterations per frame and the
@@ -148,28 +153,62 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--profile", action="store_true",
                     help="also time each part of the tracking and mapping iterations (per-phase table)")
     ap.add_argument("--methods", default=",".join(METHODS), help=f"comma list of methods (default {','.join(METHODS)})")
+    ap.add_argument("--repeats", type=int, default=1,
+                    help="run each method this many times in ABBA order; report medians (default 1)")
     args = ap.parse_args(argv)
+    if args.repeats < 1:
+        ap.error(f"--repeats must be at least 1, got {args.repeats}")
+    methods = args.methods.split(",")
     cases = []
     for size in args.sizes.split(","):
-        for method in args.methods.split(","):
-            cases.append(measure(method, size, scene=args.scene, frames=args.frames if size == "default" else None,
-                                 profile=args.profile))
+        for rnd in range(args.repeats):
+            for method in abba_order(methods, rnd):
+                case = measure(method, size, scene=args.scene, frames=args.frames if size == "default" else None,
+                               profile=args.profile)
+                cases.append({**case, "repeat": rnd})
     table = Table(title=f"SLAM throughput ({torch.get_num_threads()} threads)")
-    for col in ("method", "size", "WxH", "frames", "fps", "track ms/f", "map ms/f", "ATE cm"):
+    for col in ("method", "size", "round", "WxH", "frames", "fps", "track ms/f", "map ms/f", "ATE cm"):
         table.add_column(col)
     for c in cases:
-        table.add_row(c["method"], c["size"], f"{c['width']}x{c['height']}", str(c["n_frames"]), f"{c['fps']:.2f}",
-                      f"{c['tracking_ms_per_frame']:.0f}", f"{c['mapping_ms_per_frame']:.0f}",
+        table.add_row(c["method"], c["size"], str(c["repeat"]), f"{c['width']}x{c['height']}", str(c["n_frames"]),
+                      f"{c['fps']:.2f}", f"{c['tracking_ms_per_frame']:.0f}", f"{c['mapping_ms_per_frame']:.0f}",
                       "-" if c["ate_rmse_cm"] is None else f"{c['ate_rmse_cm']:.2f}")
     console.print(table)
     if args.profile:
         print_profile(cases)
-    for size in args.sizes.split(","):
-        by = {c["method"]: c for c in cases if c["size"] == size}
-        if {"ours_hdr", "vanilla_hdr"} <= set(by):
-            console.print(f"{size}: FPS ours_hdr / vanilla_hdr = "
-                          f"{by['ours_hdr']['fps'] / by['vanilla_hdr']['fps']:.2f} (paper: 1.22 / 1.08 = 1.13)")
+    summary = summarise(cases)
+    for size, row in summary.items():
+        fps = ", ".join(f"{m} {v['median_fps']:.2f}" for m, v in row["methods"].items())
+        console.print(f"{size}: median FPS over {args.repeats} round(s): {fps}")
+        if row.get("ratio_median") is not None:
+            console.print(f"{size}: FPS ours_hdr / vanilla_hdr = {row['ratio_median']:.2f} (median of the rounds: "
+                          f"{', '.join(f'{r:.2f}' for r in row['ratios'])}; paper: 1.22 / 1.08 = 1.13)")
     if args.json:
         with open(args.json, "w") as fh:
-            json.dump({"threads": torch.get_num_threads(), **threads_info(), "cases": cases}, fh, indent=2)
+            json.dump({"threads": torch.get_num_threads(), **threads_info(), "repeats": args.repeats,
+                       "summary": summary, "cases": cases}, fh, indent=2)
     return 0
+
+
+def abba_order(methods: list[str], rnd: int) -> list[str]:
+    """The methods in round ``rnd``: as given in even rounds, reversed in odd ones (A B, B A, A B, …)."""
+    return list(methods) if rnd % 2 == 0 else list(reversed(methods))
+
+
+def summarise(cases: list[dict]) -> dict:
+    """Per size: each method's FPS per round and their median, and (with both ``ours_hdr`` and ``vanilla_hdr``)
+    the ours/vanilla ratio of each round and the median of those ratios."""
+    out = {}
+    for size in dict.fromkeys(c["size"] for c in cases):
+        rows = [c for c in cases if c["size"] == size]
+        methods = {m: [c["fps"] for c in rows if c["method"] == m] for m in dict.fromkeys(c["method"] for c in rows)}
+        entry = {"methods": {m: {"fps": v, "median_fps": float(np.median(v))} for m, v in methods.items()}}
+        if {"ours_hdr", "vanilla_hdr"} <= set(methods):
+            by_round = {}
+            for c in rows:
+                by_round.setdefault(c["repeat"], {})[c["method"]] = c["fps"]
+            ratios = [r["ours_hdr"] / r["vanilla_hdr"] for _, r in sorted(by_round.items())
+                      if {"ours_hdr", "vanilla_hdr"} <= set(r)]
+            entry.update(ratios=ratios, ratio_median=float(np.median(ratios)))
+        out[size] = entry
+    return out
