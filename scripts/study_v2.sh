@@ -14,6 +14,8 @@
 #   gt_mapping              the gt_mapping sweep (7 configurations x 4 presets, GT poses)
 #   stressors               the stressor sweep on high_contrast, baseline_ldr and ours_hdr
 #   basin                   diagnose basin --grid full on high_contrast, 10 trials per offset size
+#   all                     every chunk above but basin, in this order, each with resume (what a new session
+#                           reruns); basin has no resume, so it runs by itself, once, after them
 #
 # STUDY_CODE_VERSION enters config_hash (records/hashing.code_version): it stays the commit the study started at
 # while the commits after it change no result (speed, launch, records only), so resume keeps matching. A commit
@@ -31,8 +33,16 @@ LDR=baseline_ldr,ablation_ldr_log,ablation_ldr_reinhard,ablation_ldr_reinhard_lo
 HDR=vanilla_hdr,hdr_module,ablation_hdr_reinhard,ablation_hdr_reinhard_log,ablation_hdr_weight_reinhard_log,ablation_hdr_reinhard_log_ssim,ours_hdr
 mkdir -p "$WORK"
 cd "$WORK"
-chunk=${1:?usage: study_v2.sh CHUNK|export [overrides]}
+chunk=${1:?usage: study_v2.sh CHUNK|all|export [overrides]}
 shift || true
+if [ "$chunk" = all ]; then  # each chunk skips its finished seeds and exports, so a cut-off run loses one seed at most
+  for c in standard ldr:high_contrast hdr:high_contrast ldr:sunlit_window hdr:sunlit_window ldr:dark_candles \
+           hdr:dark_candles gt_mapping stressors; do
+    echo "study_v2.sh all: chunk $c ($(date -u +%FT%TZ))"
+    bash "$ROOT/scripts/study_v2.sh" "$c" "$@"
+  done
+  exit 0
+fi
 sweep() { "$PY" -m rawslam_exp -m mlflow.experiment=$EXPERIMENT "$@"; }
 case "$chunk" in
   standard) sweep +sweep=synthetic_ablation "hydra.sweeper.params.method='baseline_ldr,vanilla_hdr,ours_ldr,ours_hdr'" \
@@ -47,7 +57,7 @@ case "$chunk" in
   basin) "$PY" -m rawslam_exp.diagnose basin synthetic/high_contrast --grid full --trials 10 \
            --experiment $EXPERIMENT --uri sqlite:///mlflow.db "$@" ;;  # 10 trials: one success is 10 %
   export) ;;
-  *) echo "study_v2.sh: unknown chunk '$chunk' (standard, ldr:<preset>, hdr:<preset>, gt_mapping, stressors, basin, export)" >&2
+  *) echo "study_v2.sh: unknown chunk '$chunk' (standard, ldr:<preset>, hdr:<preset>, gt_mapping, stressors, basin, all, export)" >&2
      exit 2 ;;
 esac
 "$PY" -m rawslam_exp.report export --experiment $EXPERIMENT --tracking-uri sqlite:///mlflow.db --out "$OUT"
