@@ -35,7 +35,7 @@ mkdir -p "$WORK"
 cd "$WORK"
 chunk=${1:?usage: study_v2.sh CHUNK|all|export [overrides]}
 shift || true
-if [ "$chunk" = all ]; then  # each chunk skips its finished seeds and exports, so a cut-off run loses one seed at most
+if [ "$chunk" = all ]; then  # each chunk skips its finished seeds and exports, so a cut-off run loses only the seeds in progress
   for c in standard ldr:high_contrast hdr:high_contrast ldr:sunlit_window hdr:sunlit_window ldr:dark_candles \
            hdr:dark_candles gt_mapping stressors; do
     echo "study_v2.sh all: chunk $c ($(date -u +%FT%TZ))"
