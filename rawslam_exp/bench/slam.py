@@ -7,7 +7,8 @@ cache before the clock starts), measured for both methods in one invocation so t
 ``--repeats N``: each method N times, in ABBA order (methods forward in even rounds, reversed in odd ones, so a
 machine that speeds up or slows down over the invocation affects both alike); the summary is each method's
 median FPS and the median of the per-round ours/vanilla ratios (each round's two runs are adjacent in time).
-On a shared VM a single run's FPS moves by 10–40 % within minutes (README, "Benchmarks").
+On a shared VM a single run's FPS moved by up to 2.5× within minutes (0.76–1.86 FPS for one commit on
+2026-12-20; README, "Benchmarks").
 
 ``--profile``: also the per-phase table (``engine.render.profile``): for tracking and mapping iterations
 separately, ms per iteration in rasterizer forward, loss forward, rasterizer backward, the rest of the
