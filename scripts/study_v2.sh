@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Issue 16's synthetic study in chunks: one MLflow experiment (rawslam-study-v2) with resume, so a chunk that a
 # session ends in the middle of is finished by the next run of the same chunk (finished seeds are skipped), and
-# an export of every finished run into the repository after each chunk (nothing lives only in mlflow.db).
+# an export of every finished run into the repository after each chunk (nothing lives only in mlflow.db). Each
+# chunk first imports that export into mlflow.db (`report import`), so a new machine continues where it ended.
 #
 #   bash scripts/study_v2.sh CHUNK [extra overrides]   # run one chunk, then export
 #   bash scripts/study_v2.sh export                     # export only
@@ -43,6 +44,9 @@ if [ "$chunk" = all ]; then  # each chunk skips its finished seeds and exports, 
   done
   exit 0
 fi
+# the committed export back into mlflow.db first (idempotent): on a new machine resume then skips what it holds,
+# and the export below never drops a committed row
+if [ -f "$OUT" ]; then "$PY" -m rawslam_exp.report import --runs "$OUT" --tracking-uri sqlite:///mlflow.db; fi
 sweep() { "$PY" -m rawslam_exp -m mlflow.experiment=$EXPERIMENT "$@"; }
 case "$chunk" in
   standard) sweep +sweep=synthetic_ablation "hydra.sweeper.params.method='baseline_ldr,vanilla_hdr,ours_ldr,ours_hdr'" \

@@ -108,3 +108,44 @@ def test_a_bad_runs_file_is_named(tmp_path):
     with pytest.raises(ReportError, match=f"{bad}: missing column"):
         read_runs_file(bad)
     assert cli_main(["main", "--runs", str(bad), "--out", str(tmp_path)]) == 2
+
+
+def test_import_brings_the_file_back_as_runs_that_resume_finds(store, tmp_path):
+    """A new machine has only the repository: ``report import`` logs the export into a fresh store; exporting
+    that store writes the file's rows again, a second import adds nothing, and resume's lookup finds a seed."""
+    from rawslam_exp.records.seed_log import find_finished_seed
+
+    _, path = store
+    uri = f"sqlite:///{tmp_path / 'fresh.db'}"
+    assert cli_main(["import", "--runs", str(path), "--tracking-uri", uri]) == 0
+    again = tmp_path / "again.csv"
+    assert cli_main(["export", "--experiment", "study", "--experiment", "study-diagnose", "--out", str(again),
+                     "--tracking-uri", uri]) == 0
+    a, b = read_runs_file(path), read_runs_file(again)
+    assert len(a) == len(b) == 16
+    key = lambda df: df.drop(columns=["experiment_id"]).sort_values("run_id").reset_index(drop=True)  # noqa: E731
+    pd.testing.assert_frame_equal(key(a), key(b)[key(a).columns])
+    assert set(b.columns) == set(a.columns)
+
+    from rawslam_exp.report.import_runs import import_runs
+
+    assert import_runs(path, uri) == {"imported": 0, "skipped": 16}
+    row = a[(a["params.method"] == "ours_hdr") & (a["params.scene"] == "high_contrast") & (a["params.seed"] == "1")
+            & (a["status"] == "FINISHED")].iloc[0]
+    found = find_finished_seed(uri, "study", row["tags.rawslam.config_hash"], 1, with_status=True)
+    assert found is not None and found[1] == "failed"  # a failed verdict is a result: resume keeps it
+    assert find_finished_seed(uri, "study", row["tags.rawslam.config_hash"], 7) is None
+    assert basin_frame(uri, "study-diagnose").equals(basin_frame(None, None, path))
+
+
+def test_import_names_a_bad_file(tmp_path):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("run_id,status,start_time,experiment_name\nx,DONE,0,e\n")
+    assert cli_main(["import", "--runs", str(bad), "--tracking-uri", f"sqlite:///{tmp_path / 'm.db'}"]) == 2
+    from rawslam_exp.report.import_runs import import_runs
+
+    with pytest.raises(ReportError, match=f"{bad}: unknown run status.*DONE"):
+        import_runs(bad, f"sqlite:///{tmp_path / 'm.db'}")
+    bad.write_text('run_id,status,start_time,experiment_name,history.x\nx,FINISHED,0,e,"[1,"\n')
+    with pytest.raises(ReportError, match=f"{bad}: run x: column history.x"):
+        import_runs(bad, f"sqlite:///{tmp_path / 'm.db'}")

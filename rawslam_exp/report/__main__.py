@@ -13,7 +13,8 @@ synthetic tables, basin curves, paired intervals against vanilla_hdr and Kendall
 ``--runs FILE`` builds any of them from a ``report export`` CSV instead of MLflow.
 
 ``python -m rawslam_exp.report export --experiment NAME [--experiment NAME …] --out FILE [--tracking-uri URI]``
-writes that CSV (``report/export.py``).
+writes that CSV (``report/export.py``); ``python -m rawslam_exp.report import --runs FILE [--tracking-uri URI]``
+logs it back into a store, so a resumed sweep on a new machine skips the runs it holds (``report/import_runs.py``).
 """
 from __future__ import annotations
 
@@ -64,6 +65,10 @@ def main(argv: list[str] | None = None) -> int:
         from rawslam_exp.report.export import main as export_main
 
         return export_main(argv[1:])
+    if argv[:1] == ["import"]:
+        from rawslam_exp.report.import_runs import main as import_main
+
+        return import_main(argv[1:])
     args = parser().parse_args(argv)
     if args.runs is None:  # MLflow's defaults; a runs file takes every experiment it holds unless told
         args.experiment = args.experiment or DEFAULT_EXPERIMENT

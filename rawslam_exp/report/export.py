@@ -7,7 +7,9 @@ One CSV in MLflow's ``search_runs`` layout — ``run_id``, ``experiment_id``, ``
 metrics logged at several steps (the ``diagnose basin`` curves), ``history.<key>``: a JSON object
 ``{step: value}``. Exported: every seed run (``tags.rawslam.role = seed``, whatever its status; the readers
 apply the same filters as on MLflow) and every ``diagnose basin`` record (``tags.rawslam.diagnostic = basin``);
-per-frame step metrics (``frame/…``, ``system/…``) are left out, as no table reads them.
+per-frame step metrics (``frame/…``, ``system/…``) are left out, as no table reads them. A run that
+``report import`` logged from such a file is written under the run id and artifact URI it had there, so an export
+after an import reproduces the file's rows (``report/import_runs.py``).
 
 Every report builds from such a file with ``--runs FILE`` instead of ``--tracking-uri``
 (``report.load.load_seed_runs(..., runs_file=FILE)``).
@@ -19,6 +21,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from rawslam_exp.report.import_runs import TAG_IMPORTED_ARTIFACT_URI, TAG_IMPORTED_RUN_ID
 from rawslam_exp.report.load import RUNS_FILE_COLUMNS, ReportError, client_for, experiment_id, search_all_runs
 
 #: The runs a table reads (MLflow filter strings, OR-ed).
@@ -39,9 +42,11 @@ def runs_frame(uri: str, experiments: list[str]) -> pd.DataFrame:
                 if run.info.run_id in seen:
                     continue
                 seen.add(run.info.run_id)
-                rec = {"run_id": run.info.run_id, "experiment_id": exp_id, "experiment_name": name,
-                       "status": run.info.status, "start_time": run.info.start_time,
-                       "end_time": run.info.end_time, "artifact_uri": run.info.artifact_uri}
+                tags = run.data.tags  # an imported run is written under the id and artifacts it came with
+                rec = {"run_id": tags.get(TAG_IMPORTED_RUN_ID, run.info.run_id), "experiment_id": exp_id,
+                       "experiment_name": name, "status": run.info.status, "start_time": run.info.start_time,
+                       "end_time": run.info.end_time,
+                       "artifact_uri": tags.get(TAG_IMPORTED_ARTIFACT_URI, run.info.artifact_uri)}
                 for k, v in run.data.params.items():
                     rec[f"params.{k}"] = v
                 for k, v in run.data.metrics.items():
@@ -54,7 +59,8 @@ def runs_frame(uri: str, experiments: list[str]) -> pd.DataFrame:
                             rec[f"history.{k}"] = json.dumps({str(m.step): m.value for m in
                                                               sorted(hist, key=lambda m: (m.step, m.timestamp))})
                 for k, v in run.data.tags.items():
-                    if not k.startswith("mlflow."):  # MLflow's own bookkeeping (source, user, log-model history)
+                    # MLflow's own bookkeeping (source, user, log-model history), and where an import came from
+                    if not k.startswith("mlflow.") and k not in (TAG_IMPORTED_RUN_ID, TAG_IMPORTED_ARTIFACT_URI):
                         rec[f"tags.{k}"] = v
                 records.append(rec)
     df = pd.DataFrame.from_records(records)
