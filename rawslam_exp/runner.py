@@ -68,13 +68,54 @@ def scene_info(scene) -> SceneInfo:
                      bitdepth=scene.bitdepth, n_frames=len(scene.frames), dataset=scene.dataset, name=scene.name)
 
 
+#: set (to the prepared dtypes, e.g. ``float32``) once numba's cache holds every kernel, compiled in a child
+#: process; spawned seeds inherit it and only load
+KERNEL_CACHE_ENV = "RAWSLAM_KERNELS_CACHED"
+
+
+def _compile_kernels_child(dtypes: tuple[str, ...]) -> None:
+    from rawslam_exp.engine.render import fast
+    from rawslam_exp.hdr import fused
+
+    fast.warm_up(dtypes=dtypes)
+    fused.warm_up(dtypes=dtypes)
+
+
+def prepare_kernel_cache(dtypes=("float32",)) -> bool:
+    """Have numba's cache hold every kernel signature of ``dtypes`` (the fast rasterizer's and the photometric
+    term's), compiled in a spawned child, so that this process and every seed it starts *load* them.
+
+    Why not compile here: numba's freshly JIT-compiled code and the same kernels loaded from its cache round
+    the rasterizer backward's float32 sums differently (numba/numba#10617 reports the two optimise
+    differently). Measured on 2026-12-23: identical forward renders, pose gradients apart by up to 2e-3, and a
+    60-frame ``bench slam`` ``ours_hdr`` ATE of 0.391 cm compiled against 0.407 cm loaded. So a run on a cold
+    cache (a fresh install, the first seed) followed another trajectory than every later run of its config.
+    A cache that is already warm costs one short child (imports and loads, a few seconds). Returns whether
+    the child succeeded; if not (no writable cache, a crash), kernels compile in-process as before."""
+    import multiprocessing as mp
+
+    dtypes = tuple(sorted({str(d).replace("torch.", "") for d in dtypes}))
+    ready = set(filter(None, os.environ.get(KERNEL_CACHE_ENV, "").split(",")))
+    if set(dtypes) <= ready:
+        return True
+    proc = mp.get_context("spawn").Process(target=_compile_kernels_child, args=(dtypes,), name="kernel-cache")
+    proc.start()
+    proc.join()
+    if proc.exitcode != 0:
+        return False
+    os.environ[KERNEL_CACHE_ENV] = ",".join(sorted(ready | set(dtypes)))
+    return True
+
+
 def warm_up_kernels(cfg: DictConfig) -> None:
-    """Compile (or load from numba's cache) the numba kernels outside the timed loop: FPS excludes JIT. Every
-    kernel signature of the run's dtype is covered: the fast rasterizer's (forward, mapping and tracking
-    backward) and, with ``engine.photometric_backward=kernel``, the photometric term's."""
+    """Load the numba kernels outside the timed loop: FPS excludes JIT. Every kernel signature of the run's
+    dtype is covered: the fast rasterizer's (forward, mapping and tracking backward) and, with
+    ``engine.photometric_backward=kernel``, the photometric term's. The kernels are compiled into numba's cache
+    by a child process first (:func:`prepare_kernel_cache`), so every run computes with cache-loaded code."""
     if choice_str(cfg.engine.device) != "cpu":
         return
     dtypes = (choice_str(cfg.engine.dtype),)
+    prepare_kernel_cache(dtypes)
     if choice_str(cfg.engine.photometric_backward) == "kernel":
         from rawslam_exp.hdr import fused
 
@@ -162,13 +203,23 @@ def write_outputs(seed_dir: Path, scene, result, outcome: EvalOutcome, *, max_re
         (seed_dir / "figures_error.txt").write_text(f"{type(exc).__name__}: {exc}\n")
 
 
+def _numba_target() -> str:
+    """The CPU numba compiles the kernels for: runs on different targets round differently in the last bits."""
+    try:
+        import llvmlite.binding as ll
+
+        return f" (numba target {ll.get_host_cpu_name()})"
+    except Exception:  # noqa: BLE001 - provenance only
+        return ""
+
+
 def environment_text(threads: int) -> str:
     """What ran it: interpreter, CPU, threads and the installed packages (pip freeze)."""
     from importlib import metadata
 
     pkgs = sorted(f"{d.metadata['Name']}=={d.version}" for d in metadata.distributions() if d.metadata["Name"])
     return "\n".join([f"python {platform.python_version()}", f"platform {platform.platform()}",
-                      f"cpu {platform.processor() or platform.machine()} x{os.cpu_count()}",
+                      f"cpu {platform.processor() or platform.machine()} x{os.cpu_count()}{_numba_target()}",
                       f"torch_threads {threads}", f"torch {torch.__version__}", "", *pkgs]) + "\n"
 
 

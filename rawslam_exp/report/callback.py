@@ -30,14 +30,14 @@ from rawslam_exp.console import console
 
 
 def _warm_numba() -> str:
-    """The engine's own warm-up (compile or load the numba kernels once, before the jobs start)."""
-    from rawslam_exp.engine.render import fast
-    from rawslam_exp.hdr import fused
+    """The numba kernels compiled into the cache once, in a child, before the jobs start; the jobs and their
+    seeds load them (``runner.prepare_kernel_cache``: cache-loaded code, never a fresh compile, runs)."""
+    from rawslam_exp.runner import prepare_kernel_cache
 
     start = time.perf_counter()
-    fast.warm_up()
-    fused.warm_up()
-    return f"numba kernels warmed in {time.perf_counter() - start:.1f} s"
+    if not prepare_kernel_cache():
+        raise RuntimeError("the kernel-cache child process failed")
+    return f"numba kernels cached in {time.perf_counter() - start:.1f} s"
 
 
 class RawslamCallback(Callback):
