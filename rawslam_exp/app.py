@@ -354,7 +354,8 @@ def run_job(cfg: DictConfig, *, job_dir: str | Path | None = None, progress: boo
     from rawslam_exp.records.mlflow_client import RecordError, get_or_create_experiment, normalize_uri
     from rawslam_exp.records.parent_runs import get_or_create_parent, update_parent
     from rawslam_exp.records.rundir import claim_seed_dir, read_json, read_status, utc_now, write_json, write_status
-    from rawslam_exp.records.seed_log import find_finished_seed, log_seed_dir
+    from rawslam_exp.records.seed_log import find_finished_seed, log_seed_dir, mark_reused
+    from rawslam_exp.records.tags import TAG_SWEEP_ID
     from rawslam_exp.runner import open_configured_scene
 
     validate_config(cfg)
@@ -380,7 +381,7 @@ def run_job(cfg: DictConfig, *, job_dir: str | Path | None = None, progress: boo
             "rawslam.overrides": json.dumps(hydra.overrides),
             **{f"rawslam.choice.{k}": v for k, v in hydra.choices.items() if not k.startswith("hydra/")}}
     if hydra.sweep_dir is not None:
-        tags["rawslam.sweep_id"] = sweep_id_for(hydra.sweep_dir)
+        tags[TAG_SWEEP_ID] = sweep_id_for(hydra.sweep_dir)
     # absolute, so a later sync from another directory logs to the same store
     uri, experiment = normalize_uri(str(cfg.mlflow.uri)), str(cfg.mlflow.experiment)
     retry = {"retries": int(cfg.mlflow.retries), "retry_wait_s": float(cfg.mlflow.retry_wait_s)}
@@ -408,6 +409,12 @@ def run_job(cfg: DictConfig, *, job_dir: str | Path | None = None, progress: boo
                 done = None
             if done:
                 done_id, done_status = done
+                if tags.get(TAG_SWEEP_ID):  # this launch's sweep table shows the seed it resumed over
+                    try:
+                        mark_reused(uri, done_id, tags[TAG_SWEEP_ID], **retry)
+                    except RecordError as exc:
+                        _say(f"seed {seed}: could not tag run {done_id} as reused by this sweep ({exc}); "
+                             f"its sweep table will lack the seed", "yellow")
                 _say(f"seed {seed}: skipped, already recorded as run {done_id} ({done_status} earlier; "
                      f"resume=false reruns it)")
                 rows[seed] = {"seed": seed, "status": "skipped", "run_id": done_id,

@@ -86,6 +86,25 @@ def test_sweep_table_files_and_a_single_seed_without_spread(tmp_path):
     assert not (tmp_path / "empty").exists()
 
 
+def test_a_resumed_launch_shows_the_seeds_it_resumed_over():
+    """Launch sw2 reruns nothing of l1/linear (all 3 seeds recorded by sw1, tagged rawslam.reused_in) and runs
+    one new seed of l1/log beside two reused ones: its table has both configurations, with n_reused."""
+    runs = synthetic_sweep()
+    reused = runs["tags.rawslam.sweep_id"].eq("sw1") & runs["params.config_hash"].isin(["h0", "h1"])
+    runs.loc[reused, "tags.rawslam.reused_in"] = "sw0,sw2"
+    runs.loc[reused & runs["params.config_hash"].eq("h1") & runs["params.seed"].eq("2"), "tags.rawslam.reused_in"] = ""
+    runs = pd.concat([runs, pd.DataFrame([_run("h1", 2, ["loss=l1", "param=log", "debug=smoke"], ate=3.0,
+                                               sweep_id="sw2", start=100)])], ignore_index=True)
+    table = S.build_sweep(runs, "sw2")
+    r = table.frame.set_index("method")
+    assert len(r) == 2 and list(r["n_ok"]) == [3, 3] and list(r["n_reused"]) == [3, 2]
+    assert r.at["ours_hdr+loss=l1+param=linear", "ate_rmse_cm"] == pytest.approx(1.2)  # sw1's, not "other"'s 99
+    assert r.at["ours_hdr+loss=l1+param=log", "ate_rmse_cm"] == pytest.approx((0.8 + 0.9 + 3.0) / 3)
+    assert "n_reused" in S.to_markdown(table) and "resumed over" in S.to_markdown(table)
+    assert "n_reused" not in S.to_markdown(S.build_sweep(synthetic_sweep(), "sw1"))  # nothing reused: no column
+    assert S.build_sweep(runs, "sw0").frame["n_reused"].tolist() == [3, 2]
+
+
 def test_latest_sweep_id_and_fallback_keys():
     runs = synthetic_sweep()
     assert S.latest_sweep_id(runs) == "sw1"  # the newest seed run with an id
@@ -210,6 +229,28 @@ def test_smoke_multirun_writes_the_sweep_table_and_report_sweep_rebuilds_it(tmp_
                              capture_output=True, text=True, timeout=300)
     assert rebuilt.returncode == 0, rebuilt.stderr
     assert (tmp_path / "again" / "sweep.csv").read_text() == (sweep_dir / "sweep.csv").read_text()
+
+
+@pytest.mark.slow
+def test_a_resumed_multirun_writes_the_table_of_everything_it_covers(tmp_path):
+    """The same multirun twice: the second runs nothing (resume) and still answers with every configuration,
+    the seeds marked as resumed over, and `report sweep` rebuilds that table from the store."""
+    args = ["-m", "loss=l1,reinhard", *SMOKE]
+    assert _cli(args, tmp_path).returncode == 0
+    first = pd.read_csv(tmp_path / "multirun" / "s" / "sweep.csv")
+    again = _cli([*args[:-2], "hydra.sweep.dir=multirun/again", "hydra.run.dir=outputs/r"], tmp_path)
+    assert again.returncode == 0, again.stderr[-3000:]
+    assert again.stderr.count("skipped, already recorded") == 4
+    second = pd.read_csv(tmp_path / "multirun" / "again" / "sweep.csv")
+    assert list(second["n_reused"]) == [2, 2] and list(first["n_reused"]) == [0, 0]
+    pd.testing.assert_frame_equal(first.drop(columns="n_reused"), second.drop(columns="n_reused"))
+    sweep_id = (tmp_path / "multirun" / "again" / "sweep_id.txt").read_text().strip()
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    rebuilt = subprocess.run([sys.executable, "-m", "rawslam_exp.report", "sweep", "--sweep-id", sweep_id,
+                              "--experiment", "rawslam-debug", "--out", str(tmp_path / "rebuilt")], cwd=tmp_path,
+                             env=env, capture_output=True, text=True, timeout=300)
+    assert rebuilt.returncode == 0, rebuilt.stderr
+    assert (tmp_path / "rebuilt" / "sweep.csv").read_text() == (tmp_path / "multirun" / "again" / "sweep.csv").read_text()
 
 
 @pytest.mark.slow

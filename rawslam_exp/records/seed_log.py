@@ -19,7 +19,8 @@ from rawslam_exp.records.mlflow_client import (RecordError, SeedDirIncomplete, T
                                                sync_hint, tracker_for)
 from rawslam_exp.records.tags import (TAG_ROLE, TAG_STATUS, TAG_REASON, TAG_HASH, TAG_SUPERSEDED_BY, TAG_NONFINITE,
                                       TAG_TRUNCATED, TAG_PARENT, TAG_DESCRIPTION, ROLE_SEED, STEP_PREFIX, SYSTEM_PREFIX,
-                                      MAX_PARAMS_TAGS_PER_BATCH, MAX_METRICS_PER_BATCH, MAX_PARAM_LEN, MAX_TAG_LEN)
+                                      MAX_PARAMS_TAGS_PER_BATCH, MAX_METRICS_PER_BATCH, MAX_PARAM_LEN, MAX_TAG_LEN,
+                                      TAG_REUSED_IN, TAG_SWEEP_ID)
 
 
 #: decimals a summary metric is logged with, by name (what its measurement can resolve): 1e-4 cm of ATE or
@@ -242,6 +243,21 @@ def _log_seed_dir(tr: Tracker, seed_dir: Path, status: dict, experiment: str,
     tr.call("log_artifacts", run_id, str(seed_dir))
     tr.call("set_terminated", run_id, mlflow_status, end_time=_ms(status.get("finished")))
     return run_id
+
+
+def mark_reused(uri: str, run_id: str, sweep_id: str, *, retries: int = 3, retry_wait_s: float = 1.0) -> None:
+    """Record that launch ``sweep_id`` resumed over seed run ``run_id`` (tag ``rawslam.reused_in``, a
+    comma-separated list), so that launch's sweep table shows the seed: a resumed multirun answers for every
+    configuration it covers, not only for the seeds it ran. The run keeps its own ``rawslam.sweep_id``."""
+    tr = tracker_for(uri, retries, retry_wait_s)
+    tags = tr.call("get_run", run_id).data.tags
+    ids = [s for s in tags.get(TAG_REUSED_IN, "").split(",") if s]
+    if sweep_id in ids or tags.get(TAG_SWEEP_ID) == sweep_id:
+        return
+    ids.append(sweep_id)
+    while len(",".join(ids)) > MAX_TAG_LEN:  # MLflow's limit: the oldest launches give way, whole ids stay
+        ids.pop(0)
+    tr.call("set_tag", run_id, TAG_REUSED_IN, ",".join(ids))
 
 
 def find_finished_seed(uri: str, experiment: str, config_hash: str, seed: int, *, retries: int = 3,

@@ -21,6 +21,7 @@ TAG_PARENT = "mlflow.parentRunId"
 TAG_DESCRIPTION = "mlflow.note.content"  # the run description in the MLflow UI (why a run failed)
 TAG_SWEEP_ID = "rawslam.sweep_id"  # one launch of a multirun (rawslam.sweep names the sweep definition)
 TAG_OVERRIDES = "rawslam.overrides"  # the job's command-line overrides, a JSON list
+TAG_REUSED_IN = "rawslam.reused_in"  # seed: comma-separated sweep ids of later launches that resumed over it
 
 ROLE_SEED = "seed"
 ROLE_CONFIG = "config"

@@ -8,8 +8,9 @@ multirun both call :func:`build_sweep` and :func:`write_sweep`, so both write th
 as well as the store.
 
 Columns: the varied override keys (``loss``, ``param`` …, each job's ``rawslam.overrides``; the contract
-params that differ when a record has none), ``method`` (the recorded label), ``n_ok``, ``n_failed``, then per
-headline metric ``<key>`` (mean over ok seeds) and ``<key>_std`` (sample std; empty for one seed). The best
+params that differ when a record has none), ``method`` (the recorded label), ``n_ok``, ``n_failed``,
+``n_reused`` (seeds an earlier launch recorded and this one resumed over, tag ``rawslam.reused_in``: a resumed
+multirun's table covers every configuration it launched, not only the seeds it ran), then per headline metric ``<key>`` (mean over ok seeds) and ``<key>_std`` (sample std; empty for one seed). The best
 value per metric column is bold in Markdown and LaTeX and listed in the CSV's ``best`` column.
 """
 from __future__ import annotations
@@ -54,6 +55,17 @@ def _job_key(df: pd.DataFrame) -> pd.Series:
     return _col(df, "params.config_hash").astype(str) + "|" + _col(df, "tags.rawslam.overrides").fillna("").astype(str)
 
 
+def reused_in(df: pd.DataFrame, sweep_id: str) -> pd.Series:
+    """Records an earlier launch made that launch ``sweep_id`` resumed over (tag ``rawslam.reused_in``)."""
+    lists = _col(df, "tags.rawslam.reused_in").fillna("").astype(str).str.split(",")
+    return lists.apply(lambda ids: str(sweep_id) in ids).astype(bool)
+
+
+def in_sweep(df: pd.DataFrame, sweep_id: str) -> pd.Series:
+    """The records of launch ``sweep_id``: the seeds it ran, and those it skipped as already recorded."""
+    return (_col(df, "tags.rawslam.sweep_id").astype(str) == str(sweep_id)) | reused_in(df, sweep_id)
+
+
 def seed_records(runs: pd.DataFrame, sweep_id: str | None = None) -> pd.DataFrame:
     """Complete seed records (not RUNNING), the latest per (job, seed): of one sweep id, or (None) every
     record not superseded."""
@@ -64,7 +76,7 @@ def seed_records(runs: pd.DataFrame, sweep_id: str | None = None) -> pd.DataFram
     if sweep_id is not None:
         # Within one launch every job ran each seed once; "superseded" there only means that another job of the
         # same config_hash (e.g. fault=… differs) logged the seed later, so it does not drop a record here.
-        df = df[_col(df, "tags.rawslam.sweep_id").astype(str) == str(sweep_id)]
+        df = df[in_sweep(df, sweep_id)]
     else:
         df = df[_col(df, "tags.rawslam.superseded_by").isna() | (_col(df, "tags.rawslam.superseded_by") == "")]
     if df.empty:
@@ -120,6 +132,7 @@ def build_sweep(runs: pd.DataFrame, sweep_id: str, metrics_spec: dict | None = N
         row = {k: c.get(k, "") for k in keys}
         row["method"] = str(g["params.method"].iloc[0]) if "params.method" in g.columns else ""
         row["n_ok"], row["n_failed"] = int(ok.sum()), int((~ok).sum())
+        row["n_reused"] = int(reused_in(g, sweep_id).sum())
         for m in present:
             vals = pd.to_numeric(g.loc[ok, f"metrics.{m}"], errors="coerce").dropna() if f"metrics.{m}" in g else []
             vals = [float(v) for v in vals]
@@ -149,7 +162,8 @@ def _digits(m: str, metrics_spec: dict) -> int:
 def display_frame(table: SweepTable, *, bold: tuple[str, str], metrics_spec: dict | None = None) -> pd.DataFrame:
     """The table as text cells: ``mean ± std`` per metric (rounded as the paper tables), the best in ``bold``."""
     metrics_spec = metrics_spec if metrics_spec is not None else load_metrics()
-    out = table.frame[[*table.keys, "method", "n_ok", "n_failed"]].copy()
+    counts = ["n_ok", "n_failed"] + (["n_reused"] if table.frame["n_reused"].any() else [])
+    out = table.frame[[*table.keys, "method", *counts]].copy()
     for m in table.metrics:
         d = _digits(m, metrics_spec)
         cells = []
@@ -167,8 +181,10 @@ def to_markdown(table: SweepTable) -> str:
     if table.frame.empty:
         return f"**sweep {table.sweep_id}**: no seed runs\n"
     body = display_frame(table, bold=("**", "**")).to_markdown(index=False, disable_numparse=True)
+    reused = (" n_reused of them were recorded by an earlier launch and resumed over (not rerun)."
+              if table.frame["n_reused"].any() else "")
     return (f"**sweep {table.sweep_id}**: {table.n_configurations} configuration(s); mean ± std over the surviving "
-            f"seeds (n_ok); best per column in bold\n\n{body}\n")
+            f"seeds (n_ok); best per column in bold.{reused}\n\n{body}\n")
 
 
 def to_latex(table: SweepTable) -> str:
@@ -223,6 +239,18 @@ def write_sweep(table: SweepTable, out_dir: Path | str) -> list[Path]:
     return written
 
 
+def _launch_runs(uri: str, experiment: str, sweep_id: str) -> pd.DataFrame:
+    """The seed runs launch ``sweep_id`` ran or resumed over, from MLflow."""
+    from rawslam_exp.report.load import search_seed_runs
+
+    ran = search_seed_runs(uri, experiment, f"tags.`rawslam.sweep_id` = '{sweep_id}'")
+    reused = search_seed_runs(uri, experiment, f"tags.`rawslam.reused_in` LIKE '%{sweep_id}%'")
+    if reused.empty:
+        return ran
+    both = pd.concat([ran, reused[reused_in(reused, sweep_id)]], ignore_index=True)
+    return both.drop_duplicates("run_id").reset_index(drop=True)
+
+
 def sweep_from_store(uri: str | None, experiment: str | None, sweep_id: str | None = None, *,
                      out: Path | str | None = None, runs_file: Path | str | None = None) -> tuple[SweepTable, list[Path]]:
     """Build (and with ``out``, write) the sweep table of ``sweep_id`` (None: the latest) from MLflow alone, or
@@ -237,19 +265,17 @@ def sweep_from_store(uri: str | None, experiment: str | None, sweep_id: str | No
         runs = runs[keep].reset_index(drop=True)
         where = f"runs file {runs_file}"
         if sweep_id is not None:
-            ids = runs.get("tags.rawslam.sweep_id", pd.Series(index=runs.index, dtype=object))
-            runs = runs[ids == sweep_id].reset_index(drop=True)
+            runs = runs[in_sweep(runs, sweep_id)].reset_index(drop=True)
     else:
         where = f"experiment {experiment!r} at {uri}"
-        runs = search_seed_runs(uri, experiment) if sweep_id is None else \
-            search_seed_runs(uri, experiment, f"tags.`rawslam.sweep_id` = '{sweep_id}'")
+        runs = search_seed_runs(uri, experiment) if sweep_id is None else _launch_runs(uri, experiment, sweep_id)
     if sweep_id is None:
         sweep_id = latest_sweep_id(runs)
         if sweep_id is None:
             raise ReportError(f"no seed run in {where} carries a rawslam.sweep_id "
                               f"(a multirun, `python -m rawslam_exp -m …`, records one)")
         if runs_file is None:
-            runs = search_seed_runs(uri, experiment, f"tags.`rawslam.sweep_id` = '{sweep_id}'")
+            runs = _launch_runs(uri, experiment, sweep_id)
     table = build_sweep(runs, sweep_id)
     if table.frame.empty:
         raise ReportError(f"no seed runs of sweep {sweep_id!r} in {where}")
