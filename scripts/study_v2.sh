@@ -12,6 +12,8 @@
 #   standard                the four headline methods on synthetic/standard
 #   ldr:<preset>            the ablation's 7 LDR configurations on sunlit_window | dark_candles | high_contrast
 #   hdr:<preset>            the ablation's 7 HDR configurations on one hard preset
+#   preset:<preset>         both: the 14 configurations in one multirun, so the launcher's two 1-thread workers
+#                           stay busy to the end (7 jobs leave the last one alone, the other core idle)
 #   gt_mapping              the gt_mapping sweep (7 configurations x 4 presets, GT poses)
 #   stressors               the stressor sweep on high_contrast, baseline_ldr and ours_hdr
 #   basin                   diagnose basin --grid full on high_contrast, 10 trials per offset size
@@ -37,8 +39,7 @@ cd "$WORK"
 chunk=${1:?usage: study_v2.sh CHUNK|all|export [overrides]}
 shift || true
 if [ "$chunk" = all ]; then  # each chunk skips its finished seeds and exports, so a cut-off run loses only the seeds in progress
-  for c in standard ldr:high_contrast hdr:high_contrast ldr:sunlit_window hdr:sunlit_window ldr:dark_candles \
-           hdr:dark_candles gt_mapping stressors; do
+  for c in standard preset:high_contrast preset:sunlit_window preset:dark_candles gt_mapping stressors; do
     echo "study_v2.sh all: chunk $c ($(date -u +%FT%TZ))"
     bash "$ROOT/scripts/study_v2.sh" "$c" "$@"
   done
@@ -51,8 +52,9 @@ sweep() { "$PY" -m rawslam_exp -m mlflow.experiment=$EXPERIMENT "$@"; }
 case "$chunk" in
   standard) sweep +sweep=synthetic_ablation "hydra.sweeper.params.method='baseline_ldr,vanilla_hdr,ours_ldr,ours_hdr'" \
               hydra.sweeper.params.scene=synthetic/standard "$@" ;;
-  ldr:*|hdr:*)
-    preset=${chunk#*:}; [ "${chunk%%:*}" = ldr ] && methods=$LDR || methods=$HDR
+  ldr:*|hdr:*|preset:*)
+    preset=${chunk#*:}
+    case "${chunk%%:*}" in ldr) methods=$LDR ;; hdr) methods=$HDR ;; preset) methods=$LDR,$HDR ;; esac
     sweep +sweep=synthetic_ablation "hydra.sweeper.params.method='$methods'" \
       hydra.sweeper.params.scene=synthetic/$preset "$@" ;;
   gt_mapping) sweep +sweep=gt_mapping "$@" ;;
@@ -61,7 +63,7 @@ case "$chunk" in
   basin) "$PY" -m rawslam_exp.diagnose basin synthetic/high_contrast --grid full --trials 10 \
            --experiment $EXPERIMENT --uri sqlite:///mlflow.db "$@" ;;  # 10 trials: one success is 10 %
   export) ;;
-  *) echo "study_v2.sh: unknown chunk '$chunk' (standard, ldr:<preset>, hdr:<preset>, gt_mapping, stressors, basin, all, export)" >&2
+  *) echo "study_v2.sh: unknown chunk '$chunk' (standard, ldr:<preset>, hdr:<preset>, preset:<preset>, gt_mapping, stressors, basin, all, export)" >&2
      exit 2 ;;
 esac
 "$PY" -m rawslam_exp.report export --experiment $EXPERIMENT --tracking-uri sqlite:///mlflow.db --out "$OUT"
