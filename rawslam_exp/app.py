@@ -10,7 +10,6 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
-import multiprocessing as mp
 import os
 import signal
 import time
@@ -395,9 +394,9 @@ def run_job(cfg: DictConfig, *, job_dir: str | Path | None = None, progress: boo
     except RecordError as exc:
         _say(f"tracking server unavailable ({exc}); seeds still run and can be synced later", "yellow")
 
-    if mp.get_start_method(allow_none=True) not in (None, *mp.get_all_start_methods()):
-        mp.set_start_method("spawn", force=True)  # a joblib (loky) worker's "loky" is unknown to a spawned child
-    ctx = mp.get_context("spawn")  # a fresh interpreter per seed: no forked OpenMP/numba state
+    from rawslam_exp.threads import spawn_context
+
+    ctx = spawn_context()  # a fresh interpreter per seed: no forked OpenMP/numba state
     rows: dict[int, dict] = {}
     pending: list[tuple[int, Path]] = []
     for seed in [int(s) for s in cfg.seeds]:

@@ -92,13 +92,13 @@ def prepare_kernel_cache(dtypes=("float32",)) -> bool:
     cache (a fresh install, the first seed) followed another trajectory than every later run of its config.
     A cache that is already warm costs one short child (imports and loads, a few seconds). Returns whether
     the child succeeded; if not (no writable cache, a crash), kernels compile in-process as before."""
-    import multiprocessing as mp
+    from rawslam_exp.threads import spawn_context
 
     dtypes = tuple(sorted({str(d).replace("torch.", "") for d in dtypes}))
     ready = set(filter(None, os.environ.get(KERNEL_CACHE_ENV, "").split(",")))
     if set(dtypes) <= ready:
         return True
-    proc = mp.get_context("spawn").Process(target=_compile_kernels_child, args=(dtypes,), name="kernel-cache")
+    proc = spawn_context().Process(target=_compile_kernels_child, args=(dtypes,), name="kernel-cache")
     proc.start()
     proc.join()
     if proc.exitcode != 0:

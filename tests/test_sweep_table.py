@@ -73,6 +73,14 @@ def test_sweep_table_rows_columns_spread_and_best():
     assert "\\textbf{0.60 $\\pm$ 0.14}" in tex and "\\begin{tabular}" in tex
 
 
+def test_a_varied_method_is_shown_once():
+    runs = pd.DataFrame([_run("a", 0, ["method=baseline_ldr", "scene=x"], ate=1.0, method="baseline_ldr"),
+                         _run("b", 0, ["method=ours_hdr", "scene=x"], ate=2.0, method="ours_hdr+loss=l1")])
+    table = S.build_sweep(runs, "sw1")
+    assert table.keys == [] and list(table.frame["method"]) == ["baseline_ldr", "ours_hdr+loss=l1"]
+    assert S.to_markdown(table).count("| method") == 1
+
+
 def test_sweep_table_files_and_a_single_seed_without_spread(tmp_path):
     runs = pd.DataFrame([_run("a", 0, ["loss=l1"], ate=1.0, psnr=20.0), _run("b", 0, ["loss=reinhard"], ate=2.0)])
     table = S.build_sweep(runs, "sw1")

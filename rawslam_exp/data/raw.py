@@ -42,7 +42,6 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import math
-import multiprocessing
 import os
 import tempfile
 import time
@@ -434,7 +433,9 @@ def _extract_in_pool(todo: list[tuple], workers: int, results: dict, advance) ->
     pool it re-imports the caller's ``__main__``: scripts must keep their work under ``if __name__ ==
     "__main__":``. If the pool breaks anyway (that, or a worker killed), the remaining frames run here.
     """
-    ctx = multiprocessing.get_context("spawn")
+    from rawslam_exp.threads import spawn_context
+
+    ctx = spawn_context()
     try:
         with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init) as pool:
             futures = {pool.submit(_extract_frame, *args): args for args in todo}

@@ -122,7 +122,8 @@ def build_sweep(runs: pd.DataFrame, sweep_id: str, metrics_spec: dict | None = N
         ov = _overrides(first.get("tags.rawslam.overrides"))
         choices.append(ov if ov else {k: str(first.get(f"params.{k}")) for k in FALLBACK_KEYS})
     all_keys = list(dict.fromkeys(k for c in choices for k in c))
-    keys = [k for k in all_keys if len({c.get(k, "") for c in choices}) > 1]
+    # a varied `method=` needs no column of its own: the `method` column shows the recorded label, preset first
+    keys = [k for k in all_keys if k != "method" and len({c.get(k, "") for c in choices}) > 1]
     ok_mask = [(_col(g, "tags.rawslam.status").astype(str) == "ok") for g in groups]
     present = [m for m in HEADLINE_METRICS
                if any(f"metrics.{m}" in g.columns and g.loc[ok, f"metrics.{m}"].notna().any()
