@@ -421,9 +421,9 @@ def run_job(cfg: DictConfig, *, job_dir: str | Path | None = None, progress: boo
                 continue
         pending.append((seed, sd))
 
-    if pending and choice_str(cfg.engine.device) == "cpu":
-        from rawslam_exp.runner import prepare_kernel_cache
+    from rawslam_exp.runner import prepare_kernel_cache, uses_numba_kernels
 
+    if pending and uses_numba_kernels(cfg):
         # compiled once in a child, so every seed loads the same cached code (runner.prepare_kernel_cache: a
         # fresh compile rounds differently); the seeds inherit RAWSLAM_KERNELS_CACHED and only load
         prepare_kernel_cache((choice_str(cfg.engine.dtype),))

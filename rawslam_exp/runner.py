@@ -87,11 +87,12 @@ def prepare_kernel_cache(dtypes=("float32",)) -> bool:
 
     Why not compile here: numba's freshly JIT-compiled code and the same kernels loaded from its cache round
     the rasterizer backward's float32 sums differently (numba/numba#10617 reports the two optimise
-    differently). Measured on 2026-12-23: identical forward renders, pose gradients apart by up to 2e-3, and a
+    differently). Measured on 2026-12-23: identical forward renders, pose gradients apart by up to 2.3e-3, and a
     60-frame ``bench slam`` ``ours_hdr`` ATE of 0.391 cm compiled against 0.407 cm loaded. So a run on a cold
     cache (a fresh install, the first seed) followed another trajectory than every later run of its config.
     A cache that is already warm costs one short child (imports and loads, a few seconds). Returns whether
-    the child succeeded; if not (no writable cache, a crash), kernels compile in-process as before."""
+    the child succeeded; if it did not (a crash, a script without a ``__main__`` guard), the kernels compile
+    in-process as before. Where numba cannot write its cache, every process compiles for itself, as before."""
     from rawslam_exp.threads import spawn_context
 
     dtypes = tuple(sorted({str(d).replace("torch.", "") for d in dtypes}))
@@ -107,12 +108,19 @@ def prepare_kernel_cache(dtypes=("float32",)) -> bool:
     return True
 
 
+def uses_numba_kernels(cfg: DictConfig) -> bool:
+    """Whether a run of ``cfg`` renders or evaluates its loss with our numba kernels (CPU, the fast rasterizer
+    or the kernel photometric backward)."""
+    return choice_str(cfg.engine.device) == "cpu" and (choice_str(cfg.engine.rasterizer) == "fast" or
+                                                       choice_str(cfg.engine.photometric_backward) == "kernel")
+
+
 def warm_up_kernels(cfg: DictConfig) -> None:
     """Load the numba kernels outside the timed loop: FPS excludes JIT. Every kernel signature of the run's
     dtype is covered: the fast rasterizer's (forward, mapping and tracking backward) and, with
     ``engine.photometric_backward=kernel``, the photometric term's. The kernels are compiled into numba's cache
     by a child process first (:func:`prepare_kernel_cache`), so every run computes with cache-loaded code."""
-    if choice_str(cfg.engine.device) != "cpu":
+    if not uses_numba_kernels(cfg):
         return
     dtypes = (choice_str(cfg.engine.dtype),)
     prepare_kernel_cache(dtypes)
