@@ -8,9 +8,11 @@ multirun both call :func:`build_sweep` and :func:`write_sweep`, so both write th
 as well as the store.
 
 Columns: the varied override keys (``loss``, ``param`` …, each job's ``rawslam.overrides``; the contract
-params that differ when a record has none), ``method`` (the recorded label), ``n_ok``, ``n_failed``,
-``n_reused`` (seeds an earlier launch recorded and this one resumed over, tag ``rawslam.reused_in``: a resumed
-multirun's table covers every configuration it launched, not only the seeds it ran), then per headline metric ``<key>`` (mean over ok seeds) and ``<key>_std`` (sample std; empty for one seed). The best
+params that differ when a record has none; a varied ``method`` is the next column), ``method`` (the recorded
+label), ``n_ok``, ``n_failed``, ``n_reused`` (seeds an earlier launch recorded and this one resumed over, tag
+``rawslam.reused_in``: a resumed multirun's table covers every configuration it launched, not only the seeds it
+ran), then per headline metric ``<key>`` (mean over ok seeds) and ``<key>_std`` (sample std; empty for one
+seed). The best
 value per metric column is bold in Markdown and LaTeX and listed in the CSV's ``best`` column.
 """
 from __future__ import annotations
