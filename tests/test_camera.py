@@ -105,3 +105,20 @@ def test_analytic_pose_delta_at_zero_is_bit_identical(dtype):
         (T * weight).sum().backward()
         out.append((T.detach(), tau.grad))
     assert torch.equal(out[0][0], out[1][0]) and torch.equal(out[0][1], out[1][1])
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_analytic_exp_without_grad_is_the_nodes_value_bit_for_bit(dtype):
+    """With nothing to differentiate (no_grad, or a tau that does not require grad) se3_exp_analytic skips the
+    autograd node; the value must be the node's forward exactly, or folding an increment would move a trajectory."""
+    g = torch.Generator().manual_seed(5)
+    w2c = se3_exp(torch.randn(6, generator=g, dtype=torch.float64)).to(dtype)
+    for scale in (1e-4, 1e-2, 0.5):
+        tau = (scale * torch.randn(6, generator=g, dtype=torch.float64)).to(dtype)
+        with_node = apply_pose_delta(w2c, tau.clone().requires_grad_(), analytic=True)
+        assert with_node.grad_fn is not None
+        with torch.no_grad():
+            folded = apply_pose_delta(w2c, tau.clone().requires_grad_(), analytic=True)
+        plain = apply_pose_delta(w2c, tau, analytic=True)
+        assert folded.grad_fn is None and plain.grad_fn is None
+        assert torch.equal(folded, with_node.detach()) and torch.equal(plain, with_node.detach())

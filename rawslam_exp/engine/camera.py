@@ -138,15 +138,21 @@ _JAC0 = _JAC0.reshape(6, 16)
 _EYE4.flags.writeable = _JAC0.flags.writeable = False
 
 
+def _se3_exp_in_dtype(tau: torch.Tensor, jacobian: bool) -> tuple[torch.Tensor, np.ndarray | None]:
+    """:func:`_se3_exp_f64` of ``tau``, the matrix cast back to ``tau``'s dtype and device (one rounding)."""
+    T, jac = _se3_exp_f64(tau.detach().to("cpu", torch.float64).numpy(), jacobian=jacobian)
+    return torch.from_numpy(T.copy()).to(device=tau.device, dtype=tau.dtype), jac
+
+
 class _SE3ExpAnalytic(torch.autograd.Function):
     """:func:`se3_exp` with its 4×4×6 Jacobian written out (float64 NumPy on six numbers): the autograd graph of
     the Rodrigues formula is ~300 tiny torch ops per pose per iteration, more than 1 ms on a CPU."""
 
     @staticmethod
     def forward(ctx, tau: torch.Tensor) -> torch.Tensor:
-        # no Jacobian when nothing will differentiate it (folding an increment into a pose, under no_grad)
-        T, ctx.jac = _se3_exp_f64(tau.detach().to("cpu", torch.float64).numpy(), jacobian=ctx.needs_input_grad[0])
-        return torch.from_numpy(T.copy()).to(device=tau.device, dtype=tau.dtype)
+        # no Jacobian when nothing will differentiate it
+        T, ctx.jac = _se3_exp_in_dtype(tau, jacobian=ctx.needs_input_grad[0])
+        return T
 
     @staticmethod
     def backward(ctx, g: torch.Tensor) -> torch.Tensor:
@@ -158,8 +164,7 @@ def se3_exp_and_jacobian(tau: torch.Tensor) -> tuple[torch.Tensor, np.ndarray]:
     """exp of the increment ``tau`` (6,) in its dtype and the (6, 16) float64 Jacobian, computed as
     :func:`se3_exp_analytic`'s forward computes them (for a caller that applies the chain rule itself: the
     MonoGS tracking step without autograd, ``backbones.base.FusedTrackingStep``)."""
-    T, jac = _se3_exp_f64(tau.detach().to("cpu", torch.float64).numpy(), jacobian=True)
-    return torch.from_numpy(T.copy()).to(device=tau.device, dtype=tau.dtype), jac
+    return _se3_exp_in_dtype(tau, jacobian=True)
 
 
 def se3_exp_analytic(tau: torch.Tensor) -> torch.Tensor:
@@ -167,6 +172,10 @@ def se3_exp_analytic(tau: torch.Tensor) -> torch.Tensor:
     autograd node with the analytic Jacobian; equal to :func:`se3_exp` to float rounding (``tests/test_camera.py``)."""
     if tau.shape != (6,):
         raise ValueError(f"se3_exp: tau must have shape (6,), got {tuple(tau.shape)}")
+    if not (tau.requires_grad and torch.is_grad_enabled()):
+        # nothing to differentiate (folding an increment into a pose): the node's forward without the node, whose
+        # ``Function.apply`` costs ~65 µs of Python per call, more than the exponential itself (issue 14)
+        return _se3_exp_in_dtype(tau, jacobian=False)[0]
     return _SE3ExpAnalytic.apply(tau)
 
 
