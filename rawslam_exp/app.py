@@ -264,14 +264,22 @@ def thread_budget() -> int:
 
 
 def seed_workers_for(cfg: DictConfig, n_seeds: int, budget: int) -> int:
-    """Seeds of one job that run at once (``seed_workers``; null: one per thread of the budget, on CPU only).
+    """Seeds of one job that run at once (``seed_workers``; null: on CPU, one per thread of the budget, plus the
+    ``n_seeds mod budget`` that would not fill a last round; on CUDA one).
 
     One thread per seed with the seeds side by side keeps both cores of a 2-core machine busy, where one run
-    at two threads keeps about 1.4 busy (136 % CPU for the main job; its Python between the kernels is
-    single-threaded). On CUDA the seeds would share one GPU, so the default stays one at a time there."""
+    at two threads keeps about 1.3 busy (its Python between the kernels is single-threaded). Seeds that do not
+    fill a round run in the first one, each at one thread, so 3 seeds on 2 cores run at once: the cores stay busy
+    to the end (a 60-frame main job: 132 s against 147 s for seed 0 alone at two threads and then seeds 1 and 2,
+    2026-12-23, quiet), and at most ``2·budget − 1`` seeds are in memory at a time. The thread count does not
+    change a seed's result (the same ATE and PSNR-µ to the last digit at one and at two threads). On CUDA the
+    seeds would share one GPU, so the default stays one at a time there."""
     n = cfg.get("seed_workers")
     if n is None:
-        n = 1 if choice_str(cfg.engine.device).startswith("cuda") else budget
+        if choice_str(cfg.engine.device).startswith("cuda"):
+            n = 1
+        else:
+            n = budget + n_seeds % budget if n_seeds > budget else budget
     return max(1, min(int(n), n_seeds))
 
 
@@ -279,8 +287,9 @@ def seed_thread_plan(n_seeds: int, workers: int, budget: int) -> list[int]:
     """Threads of each seed, in launch order: the ``n mod workers`` seeds that cannot fill a round of
     ``workers`` first, sharing the whole budget, then the rest ``workers`` at a time at ``budget // workers``.
 
-    3 seeds on 2 threads: seed 0 alone at 2 threads, then seeds 1 and 2 side by side at 1 each, rather than a
-    last seed alone at 1 thread with a core idle. Fixed by the seed's position, never by timing, so a seed's
+    3 seeds, ``seed_workers=2`` on 2 threads: seed 0 alone at 2 threads, then seeds 1 and 2 side by side at 1
+    each, rather than a last seed alone at 1 thread with a core idle (the default, :func:`seed_workers_for`,
+    runs all 3 at once at 1 thread each instead). Fixed by the seed's position, never by timing, so a seed's
     thread count (recorded in its ``env.txt``) is the same whenever the job is rerun."""
     workers = max(1, min(workers, n_seeds))
     rest = n_seeds % workers

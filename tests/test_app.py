@@ -110,7 +110,12 @@ def test_seed_workers_split_the_thread_budget():
     from rawslam_exp.app import seed_thread_plan, seed_workers_for
 
     cpu, gpu = compose(["debug=smoke"]), compose(["debug=smoke", "engine.device=cuda"])
-    assert seed_workers_for(cpu, 3, budget=2) == 2 and seed_workers_for(cpu, 1, budget=2) == 1
+    assert seed_workers_for(cpu, 2, budget=2) == 2 and seed_workers_for(cpu, 1, budget=2) == 1
+    # seeds that would not fill a last round run in the first one: the cores stay busy to the end
+    assert seed_workers_for(cpu, 3, budget=2) == 3 and seed_workers_for(cpu, 4, budget=2) == 2
+    assert seed_workers_for(cpu, 5, budget=2) == 3 and seed_workers_for(cpu, 7, budget=4) == 7
+    assert seed_thread_plan(3, seed_workers_for(cpu, 3, budget=2), 2) == [1, 1, 1]
+    assert seed_thread_plan(5, seed_workers_for(cpu, 5, budget=2), 2) == [1] * 5
     assert seed_workers_for(cpu, 3, budget=1) == 1  # a launcher that gave this job one thread: one at a time
     assert seed_workers_for(gpu, 3, budget=8) == 1  # seeds would share the GPU
     assert seed_workers_for(compose(["debug=smoke", "seed_workers=3"]), 3, budget=2) == 3
