@@ -207,8 +207,9 @@ class RawSlamConfig:
     ssim_term: bool = True
     seeds: List[int] = field(default_factory=lambda: [0, 1, 2])
     resume: bool = True
-    # seeds of one job run at once (how, not what: not in config_hash); null: one per thread of the job's
-    # budget on CPU (app.seed_workers_for), one at a time on CUDA
+    # seeds of one job run at once (how, not what: not in config_hash); null: on CPU one per thread of the job's
+    # budget plus the seeds that would not fill a last round, at one thread each (app.seed_workers_for); one at a
+    # time on CUDA
     seed_workers: Optional[int] = None
     fault: Fault = Fault.none
     sweep_name: str = "adhoc"  # the rawslam.sweep tag; set by sweeps/
