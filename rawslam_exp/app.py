@@ -271,8 +271,9 @@ def seed_workers_for(cfg: DictConfig, n_seeds: int, budget: int) -> int:
     at two threads keeps about 1.3 busy (its Python between the kernels is single-threaded). Seeds that do not
     fill a round run in the first one, each at one thread, so 3 seeds on 2 cores run at once: the cores stay busy
     to the end (a 60-frame main job: 132 s against 147 s for seed 0 alone at two threads and then seeds 1 and 2,
-    2026-12-23, quiet), and at most ``2·budget − 1`` seeds are in memory at a time. The thread count does not
-    change a seed's result (the same ATE and PSNR-µ to the last digit at one and at two threads). On CUDA the
+    2026-12-23, quiet), and at most ``2·budget − 1`` seeds are in memory at a time. In that 60-frame check seed 0
+    had the same ATE and PSNR-µ to the last digit at one and at two threads. Each seed's recorded ``fps`` then
+    measures a share of the cores (0.41 FPS each for the main job's three seeds), not a run alone. On CUDA the
     seeds would share one GPU, so the default stays one at a time there."""
     n = cfg.get("seed_workers")
     if n is None:
