@@ -14,7 +14,6 @@ import os
 import signal
 import time
 import uuid
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -28,7 +27,7 @@ from rawslam_exp.config import CONF_DIR, choice_str
 from rawslam_exp.hdr.bitdepth import alpha_threshold_for_bits
 from rawslam_exp.console import console
 from rawslam_exp.records.seed_log import KILLED_REASON
-from rawslam_exp.threads import THREAD_VARS, usable_cores
+from rawslam_exp.threads import THREAD_VARS, thread_env, usable_cores
 
 log = logging.getLogger(__name__)
 
@@ -296,25 +295,6 @@ def seed_thread_plan(n_seeds: int, workers: int, budget: int) -> list[int]:
     rest = n_seeds % workers
     first = [max(1, budget // rest)] * rest if rest else []
     return first + [max(1, budget // workers)] * (n_seeds - rest)
-
-
-@contextmanager
-def thread_env(threads: int | None):
-    """``THREAD_VARS`` (and a passive OpenMP wait) set to ``threads`` around a child's start; None: unchanged."""
-    if threads is None:
-        yield
-        return
-    keys = (*THREAD_VARS, "OMP_WAIT_POLICY")
-    saved = {k: os.environ.get(k) for k in keys}
-    os.environ.update({k: str(threads) for k in THREAD_VARS}, OMP_WAIT_POLICY="PASSIVE")
-    try:
-        yield
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
 
 
 def _run_seeds_in_parallel(pending, workers: int, budget: int, start, finish, progress: bool) -> None:

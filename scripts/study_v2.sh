@@ -16,9 +16,9 @@
 #                           stay busy to the end (7 jobs leave the last one alone, the other core idle)
 #   gt_mapping              the gt_mapping sweep (7 configurations x 4 presets, GT poses)
 #   stressors               the stressor sweep on high_contrast, baseline_ldr and ours_hdr
-#   basin                   diagnose basin --grid full on high_contrast, 10 trials per offset size
-#   all                     every chunk above but basin, in this order, each with resume (what a new session
-#                           reruns); basin has no resume, so it runs by itself, once, after them
+#   basin                   diagnose basin --grid full on high_contrast, 10 trials per offset size, two settings at
+#                           a time (one thread each); each setting is recorded when it ends, and resume skips it
+#   all                     every chunk above, in this order, each with resume (what a new session reruns)
 #
 # STUDY_CODE_VERSION enters config_hash (records/hashing.code_version): it stays the commit the study started at
 # while the commits after it change no result (speed, launch, records only), so resume keeps matching. A commit
@@ -39,7 +39,7 @@ cd "$WORK"
 chunk=${1:?usage: study_v2.sh CHUNK|all|export [overrides]}
 shift || true
 if [ "$chunk" = all ]; then  # each chunk skips its finished seeds and exports, so a cut-off run loses only the seeds in progress
-  for c in standard preset:high_contrast preset:sunlit_window preset:dark_candles gt_mapping stressors; do
+  for c in standard preset:high_contrast preset:sunlit_window preset:dark_candles gt_mapping stressors basin; do
     echo "study_v2.sh all: chunk $c ($(date -u +%FT%TZ))"
     bash "$ROOT/scripts/study_v2.sh" "$c" "$@"
   done
@@ -60,8 +60,8 @@ case "$chunk" in
   gt_mapping) sweep +sweep=gt_mapping "$@" ;;
   stressors) sweep +sweep=stressors hydra.sweeper.params.scene=synthetic/high_contrast \
                "hydra.sweeper.params.method='baseline_ldr,ours_hdr'" scene.max_frames=150 "$@" ;;
-  basin) "$PY" -m rawslam_exp.diagnose basin synthetic/high_contrast --grid full --trials 10 \
-           --experiment $EXPERIMENT --uri sqlite:///mlflow.db "$@" ;;  # 10 trials: one success is 10 %
+  basin) "$PY" -m rawslam_exp.diagnose basin synthetic/high_contrast --grid full --trials 10 --jobs 2 \
+           --experiment $EXPERIMENT --uri sqlite:///mlflow.db --out "$WORK/basin" "$@" ;;  # 10 trials: one success is 10 %
   export) ;;
   *) echo "study_v2.sh: unknown chunk '$chunk' (standard, ldr:<preset>, hdr:<preset>, preset:<preset>, gt_mapping, stressors, basin, all, export)" >&2
      exit 2 ;;

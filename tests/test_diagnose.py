@@ -47,3 +47,54 @@ def test_basin_runs_end_to_end_under_smoke(tmp_path):
     exp = client.get_experiment_by_name("rawslam-diagnose")
     runs = client.search_runs([exp.experiment_id], "tags.`rawslam.diagnostic` = 'basin'")
     assert len(runs) == 4 and all("basin_width_cm" in r.data.metrics for r in runs)
+
+
+def _basin_runs(uri):
+    import mlflow
+
+    client = mlflow.MlflowClient(uri)
+    exp = client.get_experiment_by_name("rawslam-diagnose")
+    return client.search_runs([exp.experiment_id], "tags.`rawslam.diagnostic` = 'basin'")
+
+
+SMOKE = ["--trials", "1", "--magnitudes", "2", "--map-frames", "2", "debug=smoke"]
+
+
+def test_basin_records_each_setting_and_resumes_from_an_export_on_another_store(tmp_path):
+    """An interrupted grid keeps its finished settings; a rerun measures only the rest, also on a store that has
+    only the exported file (a new machine), and its table equals the uninterrupted one."""
+    from rawslam_exp.report.export import export_runs
+    from rawslam_exp.report.import_runs import import_runs
+
+    uri = f"sqlite:///{tmp_path}/a.db"
+    overrides = ["scene=synthetic/standard", "debug=smoke"]
+    first_two = basin.QUICK[:2]
+    rec = basin.Record(uri, "rawslam-diagnose", "synthetic/standard", tmp_path / "a")
+    part = basin.measure_grid(overrides, first_two, map_frames=2, trials=1, magnitudes=basin.MAGNITUDES[:2],
+                              record_to=rec)
+    assert len(_basin_runs(uri)) == 2  # recorded setting by setting, before the grid ends
+    export_runs(uri, ["rawslam-diagnose"], tmp_path / "runs.csv")
+    uri_b = f"sqlite:///{tmp_path}/b.db"
+    import_runs(tmp_path / "runs.csv", uri_b)
+    said = []
+    rec_b = basin.Record(uri_b, "rawslam-diagnose", "synthetic/standard", tmp_path / "b")
+    full = basin.measure_grid(overrides, basin.QUICK, map_frames=2, trials=1, magnitudes=basin.MAGNITUDES[:2],
+                              record_to=rec_b, say=said.append)
+    assert sum("skipped" in s for s in said) == 2 and sum("measured" in s for s in said) == 2
+    assert len(_basin_runs(uri_b)) == 4
+    pd.testing.assert_frame_equal(full.iloc[: len(part)].reset_index(drop=True), part, check_dtype=False)
+    fresh = basin.measure_grid(overrides, basin.QUICK[2:], map_frames=2, trials=1, magnitudes=basin.MAGNITUDES[:2])
+    pd.testing.assert_frame_equal(full.iloc[len(part):].reset_index(drop=True), fresh, check_dtype=False)
+    # another trial count is another measurement: nothing is skipped
+    said.clear()
+    basin.measure_grid(overrides, first_two[:1], map_frames=2, trials=2, magnitudes=basin.MAGNITUDES[:1],
+                       record_to=rec_b, say=said.append)
+    assert "measured" in said[0]
+
+
+def test_basin_jobs_measure_what_one_process_measures(tmp_path):
+    rc = basin.main(["synthetic/standard", *SMOKE, "--jobs", "2", "--out", str(tmp_path / "j2"), "--no-record"])
+    assert rc == 0
+    one = basin.measure_grid(["scene=synthetic/standard", "debug=smoke"], basin.QUICK, map_frames=2, trials=1,
+                             magnitudes=basin.MAGNITUDES[:2])
+    pd.testing.assert_frame_equal(pd.read_csv(tmp_path / "j2" / "basin.csv"), one, check_dtype=False)
