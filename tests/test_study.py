@@ -229,3 +229,49 @@ def test_kendall_tau_has_its_p_value_and_uses_only_rows_complete_on_every_preset
     res = build_table("synthetic_ablation", pd.DataFrame(partial))
     k = kendall_complete(res, HARD).set_index(["block", "metric"]).loc[("HDR", "ate_rmse_cm")]
     assert k["n_rows"] == 2 and k["rows_left_out"] == "r2_log" and np.isfinite(k["p_value"])
+
+
+def _grid_basin(success_of, drop=()):
+    """A basin frame of the full grid on one scene: success per size from ``success_of(setting dict, t_cm)``."""
+    from rawslam_exp.diagnose import basin
+
+    rows = []
+    for s in basin.settings("full"):
+        name = basin.setting_name(s)
+        if name in drop:
+            continue
+        for t in (1.0, 2.0, 4.0):
+            rows.append({"scene": "synthetic/high_contrast", "setting": name, "t_cm": t,
+                         "success_rate": success_of(s, t), "iters": 50.0, "basin_width_cm": 4.0 if s["param"] == "log" else 2.0})
+    return pd.DataFrame(rows)
+
+
+def test_basin_factor_effects_pair_settings_that_differ_only_in_the_factor(tmp_path):
+    from rawslam_exp.diagnose import basin
+    from rawslam_exp.report.study import basin_factor_effects, plot_basin_factors
+
+    rng = np.random.default_rng(0)
+    noise = {}  # the SSIM term adds noise only, the same for each param level (a pair differs by the factor)
+    def success(s, t):
+        key = (s["loss"], s["weighting"], s["bitdepth"], t)
+        if key not in noise:
+            noise[key] = 0.05 * rng.standard_normal()
+        # log colours add 20 points at every size
+        return 0.4 + 0.2 * (s["param"] == "log") + (noise[key] if s["ssim_term"] == "true" else 0.0)
+
+    frame = _grid_basin(success)
+    eff = basin_factor_effects(frame).set_index(["factor", "level"])
+    log = eff.loc[("param", "log")]
+    assert log.n_pairs == 16 and log.d_success_pp == pytest.approx(20.0) and log.verdict == "wider"
+    assert log.d_width_cm == pytest.approx(2.0)
+    assert eff.loc[("param", "mlp")].d_success_pp == pytest.approx(0.0)
+    ssim = eff.loc[("ssim_term", "true")]
+    assert ssim.n_pairs == 24 and ssim.ci_low < 0 < ssim.ci_high and ssim.verdict == "interval includes 0"
+    # a setting missing on one side leaves its pair out instead of pairing it with something else
+    missing = basin.setting_name({"loss": "l1", "param": "log", "weighting": "none", "ssim_term": "false",
+                                  "bitdepth": "8"})
+    eff2 = basin_factor_effects(_grid_basin(lambda s, t: 0.5, drop=(missing,))).set_index(["factor", "level"])
+    assert eff2.loc[("param", "log")].n_pairs == 15 and eff2.loc[("loss", "reinhard")].n_pairs == 23
+    plot_basin_factors(frame, tmp_path / "f.png")
+    basin.plot_curves(frame, tmp_path / "heat.png")  # 48 settings: the heatmap
+    assert (tmp_path / "f.png").stat().st_size > 1000 and (tmp_path / "heat.png").stat().st_size > 1000

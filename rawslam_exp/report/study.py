@@ -262,6 +262,93 @@ def basin_frame(uri: str, experiment: str | None, runs_file: str | Path | None =
     return pd.DataFrame.from_records(rows)
 
 
+#: the basin grid's comparisons that the paper's claim names: (factor, level, reference level)
+BASIN_FACTORS = (("param", "log", "linear"), ("param", "mlp", "linear"), ("loss", "reinhard", "l1"),
+                 ("weighting", "scharr", "none"), ("ssim_term", "true", "false"), ("bitdepth", "16", "8"))
+
+
+def basin_factor_effects(basin: pd.DataFrame) -> pd.DataFrame:
+    """What each factor of the loss grid does to the basin, per scene: the settings that differ only in that
+    factor, paired, and the mean over the pairs of Δ success (the success rate averaged over the offset sizes,
+    the area under the basin curve, in percentage points) and of Δ width (cm), with a paired bootstrap interval
+    over the pairs. Every setting meets the same offsets (``diagnose.basin``), so a pair differs only by the
+    factor; the interval treats the pairs of a scene as the units, so it says how consistent the effect is across
+    the other factors' levels, not how it would vary with another scene or other offsets."""
+    from rawslam_exp.diagnose.basin import parse_setting_name
+    from rawslam_exp.report.stats import paired_bootstrap
+
+    if not len(basin):
+        return pd.DataFrame()
+    per = (basin.groupby(["scene", "setting"])
+                .agg(success=("success_rate", "mean"), width=("basin_width_cm", "first"), n_sizes=("t_cm", "size"))
+                .reset_index())
+    levels = pd.DataFrame([parse_setting_name(n) for n in per.setting])
+    per = pd.concat([per, levels], axis=1)
+    factors = list(levels.columns)
+    rows = []
+    for scene, g in per.groupby("scene", sort=True):
+        for factor, level, ref in BASIN_FACTORS:
+            others = [f for f in factors if f != factor]
+            a = g[g[factor] == level].set_index(others)
+            b = g[g[factor] == ref].set_index(others)
+            common = a.index.intersection(b.index)
+            common = [k for k in common if a.at[k, "n_sizes"] == b.at[k, "n_sizes"]]
+            d_success = 100.0 * np.array([a.at[k, "success"] - b.at[k, "success"] for k in common], dtype=float)
+            d_width = np.array([a.at[k, "width"] - b.at[k, "width"] for k in common], dtype=float)
+            lo, hi = paired_bootstrap(d_success)
+            wlo, whi = paired_bootstrap(d_width)
+            rows.append({"scene": scene, "factor": factor, "level": level, "reference": ref, "n_pairs": len(common),
+                         "d_success_pp": float(d_success.mean()) if len(common) else float("nan"),
+                         "ci_low": lo, "ci_high": hi,
+                         "d_width_cm": float(d_width.mean()) if len(common) else float("nan"),
+                         "width_ci_low": wlo, "width_ci_high": whi,
+                         "verdict": _basin_verdict(len(common), lo, hi)})
+    return pd.DataFrame(rows)
+
+
+def _basin_verdict(n_pairs: int, lo: float, hi: float) -> str:
+    if n_pairs < 2 or not np.isfinite(lo):
+        return "too few pairs"
+    return "wider" if lo > 0 else "narrower" if hi < 0 else "interval includes 0"
+
+
+def basin_effects_markdown(effects: pd.DataFrame) -> str:
+    lines = ["| scene | factor | level − reference | pairs | Δ success (pp) | 95 % interval | Δ width (cm) | "
+             "95 % interval | verdict |", "|:---|:---|:---|---:|---:|:---|---:|:---|:---|"]
+    for _, e in effects.iterrows():
+        lines.append(f"| {e.scene} | {e.factor} | {e.level} − {e.reference} | {e.n_pairs} | {_fmt(e.d_success_pp, 1)} "
+                     f"| [{_fmt(e.ci_low, 1)}, {_fmt(e.ci_high, 1)}] | {_fmt(e.d_width_cm)} | "
+                     f"[{_fmt(e.width_ci_low)}, {_fmt(e.width_ci_high)}] | {e.verdict} |")
+    return "\n".join(lines)
+
+
+def plot_basin_factors(basin: pd.DataFrame, path: Path) -> None:
+    """One panel per factor: the success rate per offset size averaged over the settings at each level."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from rawslam_exp.diagnose.basin import parse_setting_name
+
+    levels = pd.DataFrame([parse_setting_name(n) for n in basin.setting], index=basin.index)
+    df = pd.concat([basin, levels], axis=1)
+    factors = list(levels.columns)
+    fig, axes = plt.subplots(1, len(factors), figsize=(3 * len(factors), 3), sharey=True)
+    for ax, factor in zip(np.atleast_1d(axes), factors):
+        for level, g in df.groupby(factor, sort=True):
+            curve = g.groupby("t_cm")["success_rate"].mean()
+            ax.plot(curve.index, 100 * curve.values, marker="o", label=f"{level} ({g.setting.nunique()})")
+        ax.set_title(factor)
+        ax.set_xlabel("start offset (cm)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    np.atleast_1d(axes)[0].set_ylabel("success rate (%), mean over settings")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
 def _fmt(v: float, digits: int = 2) -> str:
     return f"{v:+.{digits}f}" if np.isfinite(v) else "–"
 
@@ -378,7 +465,13 @@ def findings(tables: dict[str, TableResult], basin: pd.DataFrame) -> list[str]:
                            f"completed all {int(k['n_presets'])} presets ({k['presets']}){left}.")
     if len(basin):
         widths = basin.groupby(["scene", "setting"])["basin_width_cm"].first()
-        out.append("basin widths (cm): " + "; ".join(f"{s} {st}: {w:g}" for (s, st), w in widths.items()) + ".")
+        if len(widths) <= 8:
+            out.append("basin widths (cm): " + "; ".join(f"{s} {st}: {w:g}" for (s, st), w in widths.items()) + ".")
+        for _, e in basin_factor_effects(basin).iterrows():
+            if e.n_pairs >= 2:
+                out.append(f"basin on {e.scene}, {e.factor} {e.level} − {e.reference}: success {_fmt(e.d_success_pp, 1)} "
+                           f"pp [{_fmt(e.ci_low, 1)}, {_fmt(e.ci_high, 1)}], width {_fmt(e.d_width_cm)} cm, over "
+                           f"{e.n_pairs} pairs of settings that differ only in it: {e.verdict}.")
     else:
         out.append(f"basin widths: no diagnostic runs (`{FILL['basin']}`).")
     return out
@@ -402,6 +495,7 @@ def build_synthetic_study(*, uri: str = DEFAULT_URI, experiment: str | None = DE
             tables[t] = res
             written += write_table(res, out, formats)
     basin = basin_frame(uri, diagnose_experiment, runs_file)
+    effects = basin_factor_effects(basin)
     if len(basin):
         from rawslam_exp.diagnose.basin import plot_curves
 
@@ -411,6 +505,10 @@ def build_synthetic_study(*, uri: str = DEFAULT_URI, experiment: str | None = DE
             plot_curves(g, p)
             written += [p]
         written.append(out / "basin.csv")
+        if len(effects) and effects.n_pairs.max() >= 2:
+            effects.to_csv(out / "basin_factors.csv", index=False, float_format="%.10g")
+            plot_basin_factors(basin, out / "basin_factors.png")
+            written += [out / "basin_factors.csv", out / "basin_factors.png"]
     if not tables and not len(basin):
         raise ReportError(f"synthetic_study: no study runs in experiment {experiment!r} and no basin runs in "
                           f"{diagnose_experiment!r} at {runs_file or uri}; run "
@@ -457,6 +555,9 @@ def build_synthetic_study(*, uri: str = DEFAULT_URI, experiment: str | None = DE
     if len(basin):
         doc += [basin_markdown(basin), ""] + [f"![basin {s}](basin_{str(s).replace('/', '_')}.png)"
                                              for s in sorted(basin.scene.unique())] + [""]
+        if len(effects) and effects.n_pairs.max() >= 2:
+            doc += ["What each factor does (settings paired by the other factors' levels; `basin_factors.csv`):", "",
+                    basin_effects_markdown(effects), "", "![basin factors](basin_factors.png)", ""]
     else:
         doc += [f"No basin runs yet: `{FILL['basin']}`.", ""]
     if comps:
