@@ -92,9 +92,13 @@ def test_basin_records_each_setting_and_resumes_from_an_export_on_another_store(
     assert "measured" in said[0]
 
 
-def test_basin_jobs_measure_what_one_process_measures(tmp_path):
-    rc = basin.main(["synthetic/standard", *SMOKE, "--jobs", "2", "--out", str(tmp_path / "j2"), "--no-record"])
-    assert rc == 0
-    one = basin.measure_grid(["scene=synthetic/standard", "debug=smoke"], basin.QUICK, map_frames=2, trials=1,
-                             magnitudes=basin.MAGNITUDES[:2])
-    pd.testing.assert_frame_equal(pd.read_csv(tmp_path / "j2" / "basin.csv"), one, check_dtype=False)
+def test_basin_jobs_measure_what_one_process_measures(tmp_path, monkeypatch):
+    from rawslam_exp import runner
+
+    monkeypatch.delenv(runner.KERNEL_CACHE_ENV, raising=False)  # the workers' kernel cache is prepared here
+    said = []
+    kw = dict(map_frames=2, trials=1, magnitudes=basin.MAGNITUDES[:2])
+    two = basin.measure_grid(["scene=synthetic/standard", "debug=smoke"], basin.QUICK, jobs=2, say=said.append, **kw)
+    assert not any("kernel-cache child failed" in s for s in said), said
+    one = basin.measure_grid(["scene=synthetic/standard", "debug=smoke"], basin.QUICK, **kw)
+    pd.testing.assert_frame_equal(two, one)

@@ -312,12 +312,15 @@ def measure_grid(overrides: list[str], grid: list[dict[str, str]], *, map_frames
     else:
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
+        from rawslam_exp.config import choice_str
         from rawslam_exp.runner import prepare_kernel_cache
         from rawslam_exp.threads import spawn_context, thread_env, usable_cores
 
         threads = max(1, usable_cores() // jobs)
-        # compiled once, here, so every worker loads the same cached kernels (as the seeds of a job do)
-        prepare_kernel_cache((str(setting_config(overrides, grid[0], map_frames=map_frames).engine.dtype),))
+        # compiled once, in a child, so every worker loads the same cached kernels (as the seeds of a job do)
+        dtype = choice_str(setting_config(overrides, grid[0], map_frames=map_frames).engine.dtype)
+        if not prepare_kernel_cache((dtype,)):
+            say(f"basin: the kernel-cache child failed for {dtype}; each worker prepares the cache itself")
         with thread_env(threads), ProcessPoolExecutor(jobs, mp_context=spawn_context()) as pool:
             futures = {pool.submit(measure_setting, overrides, s, **kw): i
                        for i, s in enumerate(grid)}
