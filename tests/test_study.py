@@ -262,7 +262,7 @@ def test_basin_factor_effects_pair_settings_that_differ_only_in_the_factor(tmp_p
     frame = _grid_basin(success)
     eff = basin_factor_effects(frame).set_index(["factor", "level"])
     log = eff.loc[("param", "log")]
-    assert log.n_pairs == 16 and log.d_success_pp == pytest.approx(20.0) and log.verdict == "wider"
+    assert log.n_pairs == 16 and log.d_success_pp == pytest.approx(20.0) and log.verdict == "higher"
     assert log.d_width_cm == pytest.approx(2.0)
     assert eff.loc[("param", "mlp")].d_success_pp == pytest.approx(0.0)
     ssim = eff.loc[("ssim_term", "true")]

@@ -197,12 +197,13 @@ def plot_curves(summary, path: Path) -> None:
 
     if summary.setting.nunique() > 8:  # the full grid: 48 curves are unreadable, a table of colours is not
         grid = summary.pivot_table(index="setting", columns="t_cm", values="success_rate")
-        fig, ax = plt.subplots(figsize=(6, 0.18 * len(grid) + 1.5))
+        fig, ax = plt.subplots(figsize=(7, 0.18 * len(grid) + 1.5))
         im = ax.imshow(100 * grid.values, aspect="auto", cmap="viridis", vmin=0, vmax=100)
         ax.set_yticks(range(len(grid)), grid.index, fontsize=6)
         ax.set_xticks(range(grid.shape[1]), [f"{t:g}" for t in grid.columns])
         ax.set_xlabel("start offset (cm; rotation = cm / 2 degrees)")
-        fig.colorbar(im, ax=ax, label=f"success rate (%; < {SUCCESS_CM:g} cm and < {SUCCESS_DEG:g}°)")
+        fig.colorbar(im, ax=ax, label="success rate (%)")
+        ax.set_title(f"success: < {SUCCESS_CM:g} cm and < {SUCCESS_DEG:g}° after tracking", fontsize=9)
         fig.tight_layout()
         fig.savefig(path, dpi=120)
         plt.close(fig)

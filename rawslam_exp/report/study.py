@@ -309,7 +309,7 @@ def basin_factor_effects(basin: pd.DataFrame) -> pd.DataFrame:
 def _basin_verdict(n_pairs: int, lo: float, hi: float) -> str:
     if n_pairs < 2 or not np.isfinite(lo):
         return "too few pairs"
-    return "wider" if lo > 0 else "narrower" if hi < 0 else "interval includes 0"
+    return "higher" if lo > 0 else "lower" if hi < 0 else "interval includes 0"
 
 
 def basin_effects_markdown(effects: pd.DataFrame) -> str:
