@@ -57,9 +57,6 @@ def _basin_runs(uri):
     return client.search_runs([exp.experiment_id], "tags.`rawslam.diagnostic` = 'basin'")
 
 
-SMOKE = ["--trials", "1", "--magnitudes", "2", "--map-frames", "2", "debug=smoke"]
-
-
 def test_basin_records_each_setting_and_resumes_from_an_export_on_another_store(tmp_path):
     """An interrupted grid keeps its finished settings; a rerun measures only the rest, also on a store that has
     only the exported file (a new machine), and its table equals the uninterrupted one."""
@@ -102,3 +99,9 @@ def test_basin_jobs_measure_what_one_process_measures(tmp_path, monkeypatch):
     assert not any("kernel-cache child failed" in s for s in said), said
     one = basin.measure_grid(["scene=synthetic/standard", "debug=smoke"], basin.QUICK, **kw)
     pd.testing.assert_frame_equal(two, one)
+
+
+def test_basin_refuses_a_job_count_below_one(capsys):
+    with pytest.raises(SystemExit):
+        basin.main(["synthetic/standard", "--jobs", "0", "--no-record"])
+    assert "--jobs" in capsys.readouterr().err

@@ -355,6 +355,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="settings measured at once, each in its own process with its share of the cores")
     ap.add_argument("overrides", nargs="*", help="Hydra overrides, e.g. debug=smoke engine.width=80")
     args = ap.parse_intermixed_args(argv)  # overrides may follow the options
+    if args.jobs < 1:
+        ap.error(f"--jobs: expected 1 or more settings at once, got {args.jobs}")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     overrides = [f"scene={args.scene}", *args.overrides]
