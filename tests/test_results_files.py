@@ -2,6 +2,7 @@
 alone, as on a fresh clone): a change to the loaders or the table specs that breaks them fails here."""
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import pandas as pd
@@ -9,17 +10,32 @@ import pytest
 
 from rawslam_exp.report.study import build_synthetic_study
 
-RESULTS = Path(__file__).resolve().parents[1] / "reports" / "results"
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "reports" / "results"
+# the parts of the READMEs that state the study's findings and its runs (issue 16: "number for number")
+FINDINGS = re.compile(r"<!-- study-findings:begin -->(.*?)<!-- study-findings:end -->", re.S)
+RUNS_TABLE = re.compile(r"<!-- study-runs:begin -->(.*?)<!-- study-runs:end -->", re.S)
+NUM = r"([+-]?\d+\.\d+)"
+QUOTED = re.compile(NUM + r"\s+(cm|dB|pp)\)?,?\s+\(?\[" + NUM + ", " + NUM + r"\]")  # a line may break inside
+INTERVAL = re.compile(r"\[" + NUM + ", " + NUM + r"\]")
+UNIT = {"ate_rmse_cm": "cm", "depth_l1_cm": "cm", "psnr": "dB", "psnr_mu": "dB", "psnr_mu_clean": "dB"}
 
 
-def test_the_study_export_rebuilds_the_study_from_the_file_alone(tmp_path):
-    runs = RESULTS / "synthetic_study.csv"
-    seed_runs = pd.read_csv(runs)
+@pytest.fixture(scope="module")
+def study(tmp_path_factory):
+    out = tmp_path_factory.mktemp("study")
+    written = build_synthetic_study(runs_file=RESULTS / "synthetic_study.csv", experiment=None,
+                                    diagnose_experiment=None, out=out, formats=("md", "csv"))
+    return out / "synthetic_study", written
+
+
+def test_the_study_export_rebuilds_the_study_from_the_file_alone(study):
+    folder, written = study
+    seed_runs = pd.read_csv(RESULTS / "synthetic_study.csv")
     seed_runs = seed_runs[seed_runs["tags.rawslam.role"] == "seed"]
     assert len(seed_runs) > 0 and set(seed_runs["params.scene"]) >= {"standard"}
-    written = build_synthetic_study(runs_file=runs, experiment=None, diagnose_experiment=None, out=tmp_path,
-                                    formats=("md", "csv"))
-    doc = (tmp_path / "synthetic_study" / "synthetic_study.md").read_text()
+    tmp_path = folder.parent
+    doc = (folder / "synthetic_study.md").read_text()
     assert any(p.name == "synthetic_study.md" for p in written)
     assert "calibration, standard (300 frames)" in doc  # the verdict the standard chunk exists for
     per_preset = pd.read_csv(tmp_path / "synthetic_study" / "synthetic_ablation_per_scene.csv")
@@ -29,3 +45,39 @@ def test_the_study_export_rebuilds_the_study_from_the_file_alone(tmp_path):
     runs_of = seed_runs[(seed_runs["params.method"] == "baseline_ldr") & (seed_runs["params.scene"] == "standard")]
     assert len(cell) == 1 and len(runs_of) > 0
     assert float(cell.iloc[0]) == pytest.approx(runs_of["metrics.ate_rmse_cm"].mean(), abs=1e-4)
+
+
+def _quoted_values(folder: Path) -> set[tuple[str, float, float, float]]:
+    """(unit, value, low, high) of every interval the study's files hold, rounded as the READMEs print them."""
+    comps = pd.read_csv(folder / "comparisons.csv")
+    out = {(UNIT[c.metric], round(c.diff, 2), round(c.ci_low, 2), round(c.ci_high, 2))
+           for c in comps.itertuples() if c.metric in UNIT}
+    basin = folder / "basin_factors.csv"
+    if basin.is_file():
+        out |= {("pp", round(b.d_success_pp, 1), round(b.ci_low, 1), round(b.ci_high, 1))
+                for b in pd.read_csv(basin).itertuples()}
+    return out
+
+
+@pytest.mark.parametrize("readme", ["README.md", "reports/results/README.md"])
+def test_the_readmes_quote_every_interval_from_the_rebuilt_study(study, readme):
+    """Each interval the findings state is "value unit [low, high]" and is one line of comparisons.csv (or of
+    basin_factors.csv): a finding left from an older export, or copied wrongly, fails here."""
+    text = (ROOT / readme).read_text().replace("\u2212", "-")
+    blocks = FINDINGS.findall(text)
+    assert blocks, f"{readme}: no <!-- study-findings:begin/end --> block"
+    known = _quoted_values(study[0])
+    for block in blocks:
+        quoted = QUOTED.findall(block)
+        bare = INTERVAL.findall(QUOTED.sub("", block))
+        assert not bare, f"{readme}: intervals without their value and unit: {bare}"
+        stale = [q for q in quoted if (q[1], round(float(q[0]), 2 if q[1] != "pp" else 1), float(q[2]),
+                                       float(q[3])) not in known]
+        assert not stale, f"{readme}: intervals that the rebuilt study does not hold: {stale}"
+
+
+def test_the_results_readme_lists_the_runs_of_the_file(study):
+    """The runs table of reports/results/README.md is runs.md of the study rebuilt from the committed export."""
+    block = RUNS_TABLE.search((RESULTS / "README.md").read_text())
+    assert block, "reports/results/README.md: no <!-- study-runs:begin/end --> block"
+    assert block.group(1).strip() == (study[0] / "runs.md").read_text().strip()

@@ -13,7 +13,8 @@ import pytest
 from rawslam_exp.report import build_table, write_table
 from rawslam_exp.report.aggregate import default_runs
 from rawslam_exp.report.spec import load_spec
-from rawslam_exp.report.study import compare, findings, run_pairs
+from rawslam_exp.report.study import (compare, findings, run_pairs, runs_summary, runs_summary_markdown,
+                                     study_comparisons)
 
 SWITCHES = {  # (bitdepth, loss, param, weighting, ssim_term)
     "baseline_ldr": ("8", "l1", "linear", "none", "true"),
@@ -275,3 +276,36 @@ def test_basin_factor_effects_pair_settings_that_differ_only_in_the_factor(tmp_p
     plot_basin_factors(frame, tmp_path / "f.png")
     basin.plot_curves(frame, tmp_path / "heat.png")  # 48 settings: the heatmap
     assert (tmp_path / "f.png").stat().st_size > 1000 and (tmp_path / "heat.png").stat().st_size > 1000
+
+
+def test_study_comparisons_hold_every_scope_a_finding_quotes():
+    """comparisons.csv: over all presets, over the hard ones, and on each preset alone (the per-preset lines
+    equal compare() on that preset), so a README interval is always one of its lines."""
+    recs = [run("vanilla_hdr", s, seed, 3.0 + seed) for s in ["standard", *HARD] for seed in range(3)]
+    recs += [run("ours_hdr", s, seed, 2.0 + seed + 0.1 * i) for i, s in enumerate(["standard", *HARD])
+             for seed in range(3)]
+    res = build_table("synthetic_ablation", pd.DataFrame(recs))
+    comps = [c for c in study_comparisons({"synthetic_ablation": res})
+             if (c.row, c.block, c.metric) == ("r8_full", "HDR", "ate_rmse_cm")]
+    assert sorted(c.scenes for c in comps) == sorted(["all", "+".join(HARD), "standard", *HARD])
+    one = next(c for c in comps if c.scenes == "dark_candles")
+    ref = compare(res, "r8_full", "r1_base", "ate_rmse_cm", ["dark_candles"], block="HDR")
+    assert (one.diff, one.ci_low, one.ci_high, one.n_pairs) == (ref.diff, ref.ci_low, ref.ci_high, 3)
+    assert one.diff == pytest.approx(-0.8)  # preset index 2: ours 2.2 + seed against 3 + seed
+
+
+def test_runs_summary_lists_ok_seeds_failures_and_the_ate_range_per_sweep_and_knobs():
+    recs = [run("baseline_ldr", "high_contrast", s, a) for s, a in [(0, 1.0), (1, 3.0), (2, 9.0)]]
+    recs[2]["status"] = "failed"
+    recs += [run("ours_hdr", "high_contrast", 0, 2.5, synth="adc_bits=16", psnr_mu=30.0)]
+    frame = pd.DataFrame(recs)
+    frame["sweep"] = ["synthetic_ablation"] * 3 + ["stressors"]
+    summary = runs_summary(frame)
+    base = summary[summary.method == "baseline_ldr"].iloc[0]
+    assert (base.seeds, base.n_failed, base.ate_mean_cm, base.ate_min_cm, base.ate_max_cm) == ("0,1", 1, 2.0, 1.0,
+                                                                                                3.0)
+    md = runs_summary_markdown(summary)
+    assert "| `high_contrast` | `baseline_ldr` | 0,1 (1 failed) | 2.00 (1.00–3.00) | 20.00 | — |" in md
+    # the stressor sweep's table names the knob set; the ablation's has no such column
+    assert "| `high_contrast` | `ours_hdr` | `adc_bits=16` | 0 | 2.50 | 20.00 | 30.00 |" in md
+    assert md.index("**stressors**") < md.index("**synthetic_ablation**")

@@ -3,8 +3,10 @@
 Sections (each also its own .tex / .md / .csv): the ablation on the four presets (``synthetic_ablation``,
 ``synthetic_ablation_per_scene``), the stressor sweep (``stressors``, ``stressors_per_scene`` + PNG), mapping
 with GT poses (``gt_mapping``), the tracking-basin curves (diagnostic runs of ``diagnose basin``), and the
-findings: run-paired bootstrap intervals against ``vanilla_hdr`` and Kendall's tau of the ablation ordering
-against the paper's. A section with no runs says which command fills it; the study never invents a value.
+findings: run-paired bootstrap intervals against each table's reference row (``comparisons.csv``: over all
+presets, over the hard ones and on each preset alone) and Kendall's tau of the ablation ordering against the
+paper's; ``runs.csv`` / ``runs.md`` list the seed runs per sweep, preset and method. A section with no runs says
+which command fills it; the study never invents a value.
 
 Pairing and intervals (issue 15 item 10, issue 16 item 3). A row is paired with the reference row cell by cell:
 (preset, seed) against the same (preset, seed). The seeds of one synthetic preset share its scene and vary only
@@ -224,6 +226,76 @@ def all_comparisons(res: TableResult, scenes: list[str] | None = None) -> list[C
             if c is not None:
                 out.append(c)
     return out
+
+
+def study_comparisons(tables: dict[str, TableResult]) -> list[Comparison]:
+    """Every row against its table's reference, in each scope a finding can quote: over all of the table's
+    presets, over the hard presets (the ablation), and on each preset alone (when the table has several), so
+    each interval a README states is one line of ``comparisons.csv``."""
+    comps: list[Comparison] = []
+    for t in ("synthetic_ablation", "gt_mapping", "stressors"):
+        res = tables.get(t)
+        if res is None:
+            continue
+        comps += all_comparisons(res)
+        if t == "synthetic_ablation":
+            hard = [s for s in HARD_PRESETS if s in res.scenes]
+            if hard:
+                comps += all_comparisons(res, hard)
+        scenes = [s for s in res.scenes if any(s in e.per_scene.index and e.per_scene.at[s, "state"] != "missing"
+                                               for e in res.entries)]
+        if len(scenes) > 1:
+            for s in scenes:
+                comps += [c for c in all_comparisons(res, [s]) if c.n_pairs]
+    return comps
+
+
+def runs_summary(runs: pd.DataFrame) -> pd.DataFrame:
+    """One line per (sweep, preset, method, generator knobs) of the seed runs: the seeds that finished ok, the
+    failed ones, and ATE (mean, min, max over the ok seeds), PSNR and PSNR-µ (means): what ``runs.md`` lists,
+    straight from the runs (no table spec in between)."""
+    cols = ["sweep", "scene", "method", "knobs", "seeds", "n_failed", "ate_mean_cm", "ate_min_cm", "ate_max_cm",
+            "psnr", "psnr_mu"]
+    if runs.empty or "method" not in runs:
+        return pd.DataFrame(columns=cols)
+    d = runs.copy()
+    knob_col = next((c for c in ("cfg.scene.synth", "scene.synth") if c in d), None)
+    d["knobs"] = d[knob_col].fillna("defaults") if knob_col else "defaults"
+    d["sweep"] = d["sweep"].fillna("–")
+    out = []
+    for (sweep, scene, method, knobs), g in d.groupby(["sweep", "scene", "method", "knobs"], sort=True):
+        ok = g[g["status"] == "ok"]
+        num = lambda c: pd.to_numeric(ok[c], errors="coerce") if c in ok else pd.Series(dtype=float)  # noqa: E731
+        ate = num("ate_rmse_cm")
+        out.append({"sweep": sweep, "scene": scene, "method": method, "knobs": knobs,
+                    "seeds": ",".join(sorted(ok["seed"].astype(str), key=lambda s: (len(s), s))),
+                    "n_failed": int((g["status"] != "ok").sum()), "ate_mean_cm": ate.mean(),
+                    "ate_min_cm": ate.min(), "ate_max_cm": ate.max(), "psnr": num("psnr").mean(),
+                    "psnr_mu": num("psnr_mu").mean()})
+    return pd.DataFrame.from_records(out, columns=cols)
+
+
+def runs_summary_markdown(summary: pd.DataFrame) -> str:
+    """:func:`runs_summary` as Markdown tables, one per sweep (the knobs column only where a sweep varies them)."""
+    def num(v):
+        return "—" if not np.isfinite(v) else f"{v:.2f}"
+
+    parts = []
+    for sweep, g in summary.groupby("sweep", sort=True):
+        knobs = bool((g["knobs"] != "defaults").any())
+        head = ["preset", "method"] + (["generator knobs"] if knobs else []) + \
+            ["seeds", "ATE cm, mean (min–max)", "PSNR dB", "PSNR-µ dB"]
+        lines = [f"**{sweep}**", "", "| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
+        for r in g.itertuples():
+            seeds = (r.seeds or "none") + (f" ({r.n_failed} failed)" if r.n_failed else "")
+            n_ok = len(r.seeds.split(",")) if r.seeds else 0
+            ate = (f"{num(r.ate_mean_cm)} ({num(r.ate_min_cm)}–{num(r.ate_max_cm)})" if n_ok > 1
+                   else num(r.ate_mean_cm))
+            cells = [f"`{r.scene}`", f"`{r.method}`"] + ([f"`{r.knobs}`"] if knobs else []) + \
+                [seeds, ate, num(r.psnr), num(r.psnr_mu)]
+            lines.append("| " + " | ".join(cells) + " |")
+        parts.append("\n".join(lines))
+    return "\n\n".join(parts)
 
 
 def basin_frame(uri: str, experiment: str | None, runs_file: str | Path | None = None) -> pd.DataFrame:
@@ -509,17 +581,16 @@ def build_synthetic_study(*, uri: str = DEFAULT_URI, experiment: str | None = DE
             effects.to_csv(out / "basin_factors.csv", index=False, float_format="%.10g")
             plot_basin_factors(basin, out / "basin_factors.png")
             written += [out / "basin_factors.csv", out / "basin_factors.png"]
+    summary = runs_summary(runs)
+    if len(summary):
+        summary.to_csv(out / "runs.csv", index=False, float_format="%.10g")
+        (out / "runs.md").write_text(runs_summary_markdown(summary) + "\n")
+        written += [out / "runs.csv", out / "runs.md"]
     if not tables and not len(basin):
         raise ReportError(f"synthetic_study: no study runs in experiment {experiment!r} and no basin runs in "
                           f"{diagnose_experiment!r} at {runs_file or uri}; run "
                           + "; ".join(sorted(set(FILL.values()))))
-    comps: list[Comparison] = []
-    for t in ("synthetic_ablation", "gt_mapping", "stressors"):
-        if t in tables:
-            comps += all_comparisons(tables[t])
-    if "synthetic_ablation" in tables:
-        hard = [s for s in HARD_PRESETS if s in tables["synthetic_ablation"].scenes]
-        comps += all_comparisons(tables["synthetic_ablation"], hard)
+    comps = study_comparisons(tables)
     if comps:
         p = out / "comparisons.csv"
         pd.DataFrame([{**c.__dict__, "verdict": c.verdict} for c in comps]).to_csv(p, index=False,
@@ -560,6 +631,9 @@ def build_synthetic_study(*, uri: str = DEFAULT_URI, experiment: str | None = DE
                     basin_effects_markdown(effects), "", "![basin factors](basin_factors.png)", ""]
     else:
         doc += [f"No basin runs yet: `{FILL['basin']}`.", ""]
+    if len(summary):
+        doc += ["## Runs", "", "Seed runs per sweep, preset and method (`runs.csv`): the ok seeds, ATE over them.", "",
+                runs_summary_markdown(summary), ""]
     if comps:
         doc += ["## Paired comparisons", "", comparisons_markdown(comps), ""]
     p = out / "synthetic_study.md"
