@@ -15,9 +15,10 @@ RESULTS = ROOT / "reports" / "results"
 # the parts of the READMEs that state the study's findings and its runs (issue 16: "number for number")
 FINDINGS = re.compile(r"<!-- study-findings:begin -->(.*?)<!-- study-findings:end -->", re.S)
 RUNS_TABLE = re.compile(r"<!-- study-runs:begin -->(.*?)<!-- study-runs:end -->", re.S)
-NUM = r"([+-]?\d+\.\d+)"
-QUOTED = re.compile(NUM + r"\s+(cm|dB|pp)\)?,?\s+\(?\[" + NUM + ", " + NUM + r"\]")  # a line may break inside
-INTERVAL = re.compile(r"\[" + NUM + ", " + NUM + r"\]")
+NUM = r"([+-]?\d+(?:\.\d+)?)"
+# "value unit [low, high]", the unit and the bracket maybe across a line break, "(…)" around the interval allowed
+QUOTED = re.compile(NUM + r"\s+(cm|dB|pp)\)?,?\s+\(?\[" + NUM + r",\s*" + NUM + r"\]")
+ANY_BRACKET_WITH_A_DIGIT = re.compile(r"\[[^\]]*\d[^\]]*\]")
 UNIT = {"ate_rmse_cm": "cm", "depth_l1_cm": "cm", "psnr": "dB", "psnr_mu": "dB", "psnr_mu_clean": "dB"}
 
 
@@ -62,17 +63,25 @@ def _quoted_values(folder: Path) -> set[tuple[str, float, float, float]]:
 @pytest.mark.parametrize("readme", ["README.md", "reports/results/README.md"])
 def test_the_readmes_quote_every_interval_from_the_rebuilt_study(study, readme):
     """Each interval the findings state is "value unit [low, high]" and is one line of comparisons.csv (or of
-    basin_factors.csv): a finding left from an older export, or copied wrongly, fails here."""
+    basin_factors.csv): a finding left from an older export, or copied wrongly, fails here. What it cannot see is
+    the prose around the numbers (which row, preset or metric they are credited to): three 2-decimal numbers
+    rarely repeat across the study's lines, so a wrong attribution shows as a wrong triple only when the prose
+    and the numbers were copied from different lines."""
     text = (ROOT / readme).read_text().replace("\u2212", "-")
     blocks = FINDINGS.findall(text)
     assert blocks, f"{readme}: no <!-- study-findings:begin/end --> block"
     known = _quoted_values(study[0])
     for block in blocks:
         quoted = QUOTED.findall(block)
-        bare = INTERVAL.findall(QUOTED.sub("", block))
-        assert not bare, f"{readme}: intervals without their value and unit: {bare}"
-        stale = [q for q in quoted if (q[1], round(float(q[0]), 2 if q[1] != "pp" else 1), float(q[2]),
-                                       float(q[3])) not in known]
+        # anything else in brackets with a digit in it (another minus sign, "[a,b]", whole numbers …) is an
+        # interval this test would not read: it fails rather than passing unchecked
+        unread = ANY_BRACKET_WITH_A_DIGIT.findall(QUOTED.sub("", block))
+        assert not unread, f"{readme}: intervals not written as 'value unit [low, high]': {unread}"
+        digits = {"cm": 2, "dB": 2, "pp": 1}
+        badly_rounded = [q for q in quoted if any(len(x.split(".")[-1]) != digits[q[1]] or "." not in x
+                                                  for x in (q[0], q[2], q[3]))]
+        assert not badly_rounded, f"{readme}: write cm and dB with 2 decimals, pp with 1: {badly_rounded}"
+        stale = [q for q in quoted if (q[1], float(q[0]), float(q[2]), float(q[3])) not in known]
         assert not stale, f"{readme}: intervals that the rebuilt study does not hold: {stale}"
 
 

@@ -22,6 +22,8 @@ SWITCHES = {  # (bitdepth, loss, param, weighting, ssim_term)
     "vanilla_hdr": ("16", "l1", "linear", "none", "false"),
     "hdr_module": ("16", "l1", "log", "none", "false"),
     "ours_hdr": ("16", "reinhard", "log", "scharr", "true"),
+    "ablation_hdr_reinhard_log": ("16", "reinhard", "log", "none", "false"),
+    "ablation_hdr_weight_reinhard_log": ("16", "reinhard", "log", "scharr", "false"),
 }
 
 
@@ -309,3 +311,21 @@ def test_runs_summary_lists_ok_seeds_failures_and_the_ate_range_per_sweep_and_kn
     # the stressor sweep's table names the knob set; the ablation's has no such column
     assert "| `high_contrast` | `ours_hdr` | `adc_bits=16` | 0 | 2.50 | 20.00 | 30.00 |" in md
     assert md.index("**stressors**") < md.index("**synthetic_ablation**")
+
+
+def test_factor_contrasts_pair_the_rows_that_differ_in_one_component():
+    """The weighting without SSIM is r6 against r5 (not against the reference): a planted +1 cm shows as +1 cm,
+    whatever the reference row does."""
+    recs = []
+    for i, s in enumerate(HARD):
+        for seed in range(3):
+            base = 4.0 + i + 0.1 * seed
+            recs += [run("vanilla_hdr", s, seed, base - 3.0), run("ablation_hdr_reinhard_log", s, seed, base),
+                     run("ablation_hdr_weight_reinhard_log", s, seed, base + 1.0)]
+    res = build_table("synthetic_ablation", pd.DataFrame(recs))
+    comps = [c for c in study_comparisons({"synthetic_ablation": res})
+             if (c.row, c.reference, c.metric, c.scenes) == ("r6_weight_no_ssim", "r5_no_ssim", "ate_rmse_cm", "all")]
+    assert len(comps) == 1 and comps[0].block == "HDR"
+    assert comps[0].diff == pytest.approx(1.0) and comps[0].verdict == "worse" and comps[0].n_pairs == 9
+    against_reference = compare(res, "r6_weight_no_ssim", "r1_base", "ate_rmse_cm", block="HDR")
+    assert against_reference.diff == pytest.approx(4.0)

@@ -50,6 +50,16 @@ FILL = {  # the command that fills each section
 DEFAULT_DIAGNOSE_EXPERIMENT = "rawslam-diagnose"
 CALIB_HARD_CM = 5.0  # issue 9: the LDR baseline's mean ATE above this (or a failure) on some hard preset
 CALIB_STANDARD_CM = 2.0  # ... while every configuration stays below this on standard
+#: Ablation rows that differ in one component only (row, the row without it): what each component does on top
+#: of the others, beside every row against the reference row. (r1 against r1's neighbours is already there.)
+FACTOR_CONTRASTS = (
+    ("r4_reinhard_log", "r3_reinhard"),     # log colours, with Reinhard
+    ("r4_reinhard_log", "r2_log"),          # Reinhard, with log colours
+    ("r7_ssim", "r5_no_ssim"),              # the SSIM term, with Reinhard + log
+    ("r8_full", "r6_weight_no_ssim"),       # the SSIM term, with Reinhard + log + the weighting
+    ("r6_weight_no_ssim", "r5_no_ssim"),    # the Scharr weighting, without SSIM
+    ("r8_full", "r7_ssim"),                 # the Scharr weighting, with SSIM
+)
 
 
 @dataclass
@@ -229,25 +239,43 @@ def all_comparisons(res: TableResult, scenes: list[str] | None = None) -> list[C
 
 
 def study_comparisons(tables: dict[str, TableResult]) -> list[Comparison]:
-    """Every row against its table's reference, in each scope a finding can quote: over all of the table's
-    presets, over the hard presets (the ablation), and on each preset alone (when the table has several), so
-    each interval a README states is one line of ``comparisons.csv``."""
+    """Every row against its table's reference, and in the ablation each of :data:`FACTOR_CONTRASTS`, in each
+    scope a finding can quote: over all of the table's presets, over the hard presets (the ablation), and on
+    each preset alone (when the table has several), so each interval a README states is one line of
+    ``comparisons.csv``."""
     comps: list[Comparison] = []
     for t in ("synthetic_ablation", "gt_mapping", "stressors"):
         res = tables.get(t)
         if res is None:
             continue
-        comps += all_comparisons(res)
+        scopes: list[list[str] | None] = [None]
         if t == "synthetic_ablation":
             hard = [s for s in HARD_PRESETS if s in res.scenes]
-            if hard:
-                comps += all_comparisons(res, hard)
+            scopes += [hard] if hard else []
         scenes = [s for s in res.scenes if any(s in e.per_scene.index and e.per_scene.at[s, "state"] != "missing"
                                                for e in res.entries)]
-        if len(scenes) > 1:
-            for s in scenes:
-                comps += [c for c in all_comparisons(res, [s]) if c.n_pairs]
+        single = [[s] for s in scenes] if len(scenes) > 1 else []
+        for scope in scopes + single:
+            found = all_comparisons(res, scope)
+            if t == "synthetic_ablation":
+                found += factor_contrasts(res, scope)
+            comps += [c for c in found if c.n_pairs or scope in scopes]
     return comps
+
+
+def factor_contrasts(res: TableResult, scenes: list[str] | None = None) -> list[Comparison]:
+    """:data:`FACTOR_CONTRASTS` of an ablation table, per block and metric (pairs whose rows both exist)."""
+    out = []
+    for row, without in FACTOR_CONTRASTS:
+        for b in res.spec.blocks:
+            e = next((x for x in res.entries if x.row.key == row and x.block.name == b.name), None)
+            if e is None:
+                continue
+            for m in e.columns:
+                c = compare(res, row, without, m, scenes, block=b.name)
+                if c is not None:
+                    out.append(c)
+    return out
 
 
 def runs_summary(runs: pd.DataFrame) -> pd.DataFrame:
@@ -263,7 +291,8 @@ def runs_summary(runs: pd.DataFrame) -> pd.DataFrame:
     d["knobs"] = d[knob_col].fillna("defaults") if knob_col else "defaults"
     d["sweep"] = d["sweep"].fillna("–")
     out = []
-    for (sweep, scene, method, knobs), g in d.groupby(["sweep", "scene", "method", "knobs"], sort=True):
+    d["method"] = d["method"].fillna("–")
+    for (sweep, scene, method, knobs), g in d.groupby(["sweep", "scene", "method", "knobs"], sort=True, dropna=False):
         ok = g[g["status"] == "ok"]
         num = lambda c: pd.to_numeric(ok[c], errors="coerce") if c in ok else pd.Series(dtype=float)  # noqa: E731
         ate = num("ate_rmse_cm")
@@ -289,8 +318,8 @@ def runs_summary_markdown(summary: pd.DataFrame) -> str:
         for r in g.itertuples():
             seeds = (r.seeds or "none") + (f" ({r.n_failed} failed)" if r.n_failed else "")
             n_ok = len(r.seeds.split(",")) if r.seeds else 0
-            ate = (f"{num(r.ate_mean_cm)} ({num(r.ate_min_cm)}–{num(r.ate_max_cm)})" if n_ok > 1
-                   else num(r.ate_mean_cm))
+            ate = (f"{num(r.ate_mean_cm)} ({num(r.ate_min_cm)}–{num(r.ate_max_cm)})"
+                   if n_ok > 1 and np.isfinite(r.ate_mean_cm) else num(r.ate_mean_cm))
             cells = [f"`{r.scene}`", f"`{r.method}`"] + ([f"`{r.knobs}`"] if knobs else []) + \
                 [seeds, ate, num(r.psnr), num(r.psnr_mu)]
             lines.append("| " + " | ".join(cells) + " |")
@@ -581,15 +610,15 @@ def build_synthetic_study(*, uri: str = DEFAULT_URI, experiment: str | None = DE
             effects.to_csv(out / "basin_factors.csv", index=False, float_format="%.10g")
             plot_basin_factors(basin, out / "basin_factors.png")
             written += [out / "basin_factors.csv", out / "basin_factors.png"]
+    if not tables and not len(basin):
+        raise ReportError(f"synthetic_study: no study runs in experiment {experiment!r} and no basin runs in "
+                          f"{diagnose_experiment!r} at {runs_file or uri}; run "
+                          + "; ".join(sorted(set(FILL.values()))))
     summary = runs_summary(runs)
     if len(summary):
         summary.to_csv(out / "runs.csv", index=False, float_format="%.10g")
         (out / "runs.md").write_text(runs_summary_markdown(summary) + "\n")
         written += [out / "runs.csv", out / "runs.md"]
-    if not tables and not len(basin):
-        raise ReportError(f"synthetic_study: no study runs in experiment {experiment!r} and no basin runs in "
-                          f"{diagnose_experiment!r} at {runs_file or uri}; run "
-                          + "; ".join(sorted(set(FILL.values()))))
     comps = study_comparisons(tables)
     if comps:
         p = out / "comparisons.csv"
