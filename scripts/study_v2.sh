@@ -4,7 +4,8 @@
 # an export of every finished run into the repository after each chunk (nothing lives only in mlflow.db). Each
 # chunk first imports that export into mlflow.db (`report import`), so a new machine continues where it ended.
 #
-#   bash scripts/study_v2.sh CHUNK [extra overrides]   # run one chunk, then export
+#   bash scripts/study_v2.sh CHUNK [extra overrides]   # run one chunk, then export (also every
+#                                                       # STUDY_EXPORT_EVERY s while it runs, default 900, 0: off)
 #   bash scripts/study_v2.sh export                     # export only
 #   STUDY_EXPERIMENT=x STUDY_OUT=/tmp/x.csv bash scripts/study_v2.sh CHUNK debug=smoke   # a dry pass elsewhere
 #
@@ -49,6 +50,15 @@ fi
 # and the export below never drops a committed row
 if [ -f "$OUT" ]; then "$PY" -m rawslam_exp.report import --runs "$OUT" --tracking-uri sqlite:///mlflow.db; fi
 sweep() { "$PY" -m rawslam_exp -m mlflow.experiment=$EXPERIMENT "$@"; }
+export_now() { "$PY" -m rawslam_exp.report export --experiment $EXPERIMENT --tracking-uri sqlite:///mlflow.db --out "$OUT"; }
+# while a chunk runs, the export is also rewritten every STUDY_EXPORT_EVERY seconds (default 900; 0: off), so a
+# session that ends mid-chunk has every finished run in the file (the write is atomic: report/export.py)
+EVERY=${STUDY_EXPORT_EVERY:-900}
+if [ "$chunk" != export ] && [ "$EVERY" -gt 0 ]; then
+  ( while sleep "$EVERY"; do export_now > /dev/null 2>&1 || echo "study_v2.sh: periodic export failed" >&2; done ) &
+  exporter=$!
+  trap 'kill "$exporter" 2>/dev/null || true' EXIT
+fi
 case "$chunk" in
   standard) sweep +sweep=synthetic_ablation "hydra.sweeper.params.method='baseline_ldr,vanilla_hdr,ours_ldr,ours_hdr'" \
               hydra.sweeper.params.scene=synthetic/standard "$@" ;;
@@ -66,5 +76,5 @@ case "$chunk" in
   *) echo "study_v2.sh: unknown chunk '$chunk' (standard, ldr:<preset>, hdr:<preset>, preset:<preset>, gt_mapping, stressors, basin, all, export)" >&2
      exit 2 ;;
 esac
-"$PY" -m rawslam_exp.report export --experiment $EXPERIMENT --tracking-uri sqlite:///mlflow.db --out "$OUT"
+export_now
 echo "exported to $OUT: commit it; tables: python -m rawslam_exp.report synthetic_study --runs $OUT"

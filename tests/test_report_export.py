@@ -149,3 +149,22 @@ def test_import_names_a_bad_file(tmp_path):
     bad.write_text('run_id,status,start_time,experiment_name,history.x\nx,FINISHED,0,e,"[1,"\n')
     with pytest.raises(ReportError, match=f"{bad}: run x: column history.x"):
         import_runs(bad, f"sqlite:///{tmp_path / 'm.db'}")
+
+
+def test_an_export_cut_off_mid_write_leaves_the_previous_file_whole(store, tmp_path, monkeypatch):
+    from rawslam_exp.report.export import export_runs
+
+    uri, path = store
+    out = tmp_path / "runs.csv"
+    out.write_bytes(path.read_bytes())
+    before = out.read_bytes()
+
+    def write_half_then_fail(self, f, **kwargs):
+        f.write("run_id,status\nhalf")
+        raise OSError("disk full")
+
+    monkeypatch.setattr(pd.DataFrame, "to_csv", write_half_then_fail)
+    with pytest.raises(OSError, match="disk full"):
+        export_runs(uri, ["study"], out)
+    assert out.read_bytes() == before
+    assert [p.name for p in tmp_path.iterdir()] == ["runs.csv"]  # no temp file left beside it

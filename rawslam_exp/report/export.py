@@ -77,11 +77,24 @@ def runs_frame(uri: str, experiments: list[str]) -> pd.DataFrame:
 
 
 def export_runs(uri: str, experiments: list[str], out: str | Path) -> Path:
-    """Write :func:`runs_frame` to ``out`` (CSV; floats round-trip exactly). Returns the path."""
+    """Write :func:`runs_frame` to ``out`` (CSV; floats round-trip exactly). Returns the path.
+
+    The file is written beside ``out`` and moved over it only when complete, so an export that fails or is cut
+    off (a session ending mid-write, a periodic export beside the final one) leaves the previous file whole."""
+    import os
+    import tempfile
+
     out = Path(out)
     df = runs_frame(uri, list(experiments))
     out.parent.mkdir(parents=True, exist_ok=True)
-    df.to_csv(out, index=False)
+    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent)
+    try:
+        with os.fdopen(fd, "w", newline="") as f:
+            df.to_csv(f, index=False)
+        os.replace(tmp, out)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
     return out
 
 
