@@ -232,6 +232,12 @@ def test_kendall_tau_has_its_p_value_and_uses_only_rows_complete_on_every_preset
     res = build_table("synthetic_ablation", pd.DataFrame(partial))
     k = kendall_complete(res, HARD).set_index(["block", "metric"]).loc[("HDR", "ate_rmse_cm")]
     assert k["n_rows"] == 2 and k["rows_left_out"] == "r2_log" and np.isfinite(k["p_value"])
+    # a second seed everywhere but hdr_module's on the last preset: a row still running its seeds stays out too
+    seeds2 = recs + [run(m, s, 1, v + HARD.index(s) + 0.1) for m, v in ate.items() for s in HARD
+                     if (m, s) != ("hdr_module", HARD[2])]
+    res = build_table("synthetic_ablation", pd.DataFrame(seeds2))
+    k = kendall_complete(res, HARD).set_index(["block", "metric"]).loc[("HDR", "ate_rmse_cm")]
+    assert k["n_rows"] == 2 and k["rows_left_out"] == "r2_log"
 
 
 def _grid_basin(success_of, drop=()):

@@ -193,13 +193,17 @@ def compare(res: TableResult, row: str, reference: str, metric: str, scenes: lis
 def kendall_complete(res: TableResult, scenes: list[str] | None = None) -> pd.DataFrame:
     """Kendall's τ-b (and its p-value, ``scipy.stats.kendalltau``) between our ordering of the rows and the
     paper's, per block and metric, over the rows that completed every one of ``scenes`` (default: every preset
-    of the table) — a row's value is then its mean over exactly those presets. Rows left out are listed."""
+    of the table) — a row's value is then its mean over exactly those presets. A row has completed a preset
+    when it has a usable value there and as many runs (ok or failed) as the block's fullest row on that preset:
+    a row still running its seeds does not enter the ordering with some of them. Rows left out are listed."""
     from scipy.stats import kendalltau
 
     scenes = list(scenes) if scenes is not None else list(res.scenes)
     out = []
     for block in res.spec.blocks:
         members = [e for e in res.entries if e.block.name == block.name]
+        full = {s: max((int(e.per_scene.at[s, "n_runs"]) for e in members if s in e.per_scene.index), default=0)
+                for s in scenes}
         for m in block.columns:
             used, left = [], []
             for e in members:
@@ -207,6 +211,7 @@ def kendall_complete(res: TableResult, scenes: list[str] | None = None) -> pd.Da
                     continue
                 ps = e.per_scene
                 complete = bool(scenes) and all(s in ps.index and ps.at[s, "state"] == OK
+                                                and int(ps.at[s, "n_runs"]) == full[s]
                                                 and np.isfinite(ps.at[s, m]) for s in scenes)
                 p = paper_value(res.published, e, m)
                 if complete and np.isfinite(p):
