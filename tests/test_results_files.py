@@ -68,6 +68,9 @@ def test_the_readmes_quote_every_interval_from_the_rebuilt_study(study, readme):
     rarely repeat across the study's lines, so a wrong attribution shows as a wrong triple only when the prose
     and the numbers were copied from different lines."""
     text = (ROOT / readme).read_text().replace("\u2212", "-")
+    for marker in ("<!-- study-findings:begin -->", "<!-- study-findings:end -->"):
+        # a second end marker would leave the text after the first one unchecked
+        assert text.count(marker) == 1, f"{readme}: {marker} appears {text.count(marker)} times, not once"
     blocks = FINDINGS.findall(text)
     assert blocks, f"{readme}: no <!-- study-findings:begin/end --> block"
     known = _quoted_values(study[0])
@@ -87,6 +90,9 @@ def test_the_readmes_quote_every_interval_from_the_rebuilt_study(study, readme):
 
 def test_the_results_readme_lists_the_runs_of_the_file(study):
     """The runs table of reports/results/README.md is runs.md of the study rebuilt from the committed export."""
-    block = RUNS_TABLE.search((RESULTS / "README.md").read_text())
+    text = (RESULTS / "README.md").read_text()
+    for marker in ("<!-- study-runs:begin -->", "<!-- study-runs:end -->"):
+        assert text.count(marker) == 1, f"reports/results/README.md: {marker} appears {text.count(marker)} times"
+    block = RUNS_TABLE.search(text)
     assert block, "reports/results/README.md: no <!-- study-runs:begin/end --> block"
     assert block.group(1).strip() == (study[0] / "runs.md").read_text().strip()
