@@ -13,8 +13,8 @@ import pytest
 from rawslam_exp.report import build_table, write_table
 from rawslam_exp.report.aggregate import default_runs
 from rawslam_exp.report.spec import load_spec
-from rawslam_exp.report.study import (compare, findings, run_pairs, runs_summary, runs_summary_markdown,
-                                     study_comparisons)
+from rawslam_exp.report.study import (compare, findings, plot_comparisons, run_pairs, runs_summary,
+                                     runs_summary_markdown, study_comparisons)
 
 SWITCHES = {  # (bitdepth, loss, param, weighting, ssim_term)
     "baseline_ldr": ("8", "l1", "linear", "none", "true"),
@@ -335,3 +335,23 @@ def test_factor_contrasts_pair_the_rows_that_differ_in_one_component():
     assert comps[0].diff == pytest.approx(1.0) and comps[0].verdict == "worse" and comps[0].n_pairs == 9
     against_reference = compare(res, "r6_weight_no_ssim", "r1_base", "ate_rmse_cm", block="HDR")
     assert against_reference.diff == pytest.approx(4.0)
+
+
+def test_the_forest_plot_draws_each_hard_preset_and_the_pooled_interval_of_the_ablation(tmp_path):
+    """comparisons.png: per contrast, each hard preset alone and the hard presets pooled, the same numbers as
+    comparisons.csv; `standard` and the all-presets scope stay out (the ablation's presets are the hard ones)."""
+    recs = [run("vanilla_hdr", s, seed, 3.0 + seed, psnr_mu=25.0 + seed) for s in ["standard", *HARD]
+            for seed in range(3)]
+    recs += [run("ours_hdr", s, seed, 2.0 + seed + 0.1 * i, psnr_mu=26.0 + seed) for i, s in
+             enumerate(["standard", *HARD]) for seed in range(3)]
+    res = build_table("synthetic_ablation", pd.DataFrame(recs))
+    comps = study_comparisons({"synthetic_ablation": res})
+    drawn = plot_comparisons(comps, tmp_path / "comparisons.png")
+    assert (tmp_path / "comparisons.png").stat().st_size > 0
+    ate = drawn[drawn.metric == "ate_rmse_cm"]
+    assert sorted(ate.scope) == sorted([*HARD, "hard presets"]) and set(ate.contrast) == {"r8_full − r1_base"}
+    pooled = next(c for c in comps if (c.row, c.metric, c.scenes) == ("r8_full", "ate_rmse_cm", "+".join(HARD)))
+    row = ate[ate.scope == "hard presets"].iloc[0]
+    assert (row["diff"], row.ci_low, row.ci_high) == (pooled.diff, pooled.ci_low, pooled.ci_high)
+    assert set(drawn.metric) == {"ate_rmse_cm", "psnr_mu"}   # the HDR block's panels
+    assert not len(plot_comparisons([], tmp_path / "none.png")) and not (tmp_path / "none.png").exists()

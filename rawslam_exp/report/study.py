@@ -455,6 +455,78 @@ def plot_basin_factors(basin: pd.DataFrame, path: Path) -> None:
     plt.close(fig)
 
 
+#: the ablation's forest plot: per block, tracking and the block's rendering metric (HDR rows: PSNR-µ, the paper's)
+FOREST_PANELS = (("LDR", "ate_rmse_cm"), ("LDR", "psnr"), ("HDR", "ate_rmse_cm"), ("HDR", "psnr_mu"))
+FOREST_LABELS = {"ate_rmse_cm": "ATE (cm)", "psnr": "PSNR (dB)", "psnr_mu": "PSNR-µ (dB)"}
+
+
+def forest_lines(comps: list[Comparison]) -> pd.DataFrame:
+    """The ablation comparisons :func:`plot_comparisons` draws: every row against the reference and every factor
+    contrast, on each hard preset alone and over the hard presets, for :data:`FOREST_PANELS` (paired lines only).
+    Column ``scope``: the preset's name, or ``"hard presets"`` for the pooled interval."""
+    rows = []
+    for c in comps:
+        if c.table != "synthetic_ablation" or (c.block, c.metric) not in FOREST_PANELS or not c.n_pairs:
+            continue
+        pooled = "+" in c.scenes and set(c.scenes.split("+")) <= set(HARD_PRESETS)  # study_comparisons' hard scope
+        if c.scenes in HARD_PRESETS or pooled:
+            rows.append({"block": c.block, "metric": c.metric, "contrast": f"{c.row} − {c.reference}",
+                         "scope": "hard presets" if pooled else c.scenes, "diff": c.diff, "ci_low": c.ci_low,
+                         "ci_high": c.ci_high, "better": c.better, "n_pairs": c.n_pairs})
+    return pd.DataFrame(rows)
+
+
+def plot_comparisons(comps: list[Comparison], path: Path) -> pd.DataFrame:
+    """Forest plot of the ablation (``comparisons.png``): one panel per :data:`FOREST_PANELS` entry, a line per
+    contrast, each hard preset's interval (its seeds) beside the pooled one (presets resampled); the dashed line
+    is no difference. Returns what it drew (:func:`forest_lines`); writes nothing when that is empty."""
+    lines = forest_lines(comps)
+    if not len(lines):
+        return lines
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    scopes = [s for s in HARD_PRESETS if s in set(lines.scope)] + ["hard presets"]
+    colours = dict(zip(HARD_PRESETS, ("tab:orange", "tab:purple", "tab:red")), **{"hard presets": "black"})
+    panels = [p for p in FOREST_PANELS if ((lines.block == p[0]) & (lines.metric == p[1])).any()]
+    n_lines = max(lines.groupby(["block", "metric"]).contrast.nunique())
+    order = {p: list(dict.fromkeys(lines[(lines.block == p[0]) & (lines.metric == p[1])].contrast)) for p in panels}
+    same = all(v == order[panels[0]] for v in order.values())   # then the labels once, on the left
+    fig, axes = plt.subplots(1, len(panels), figsize=(3.2 * len(panels) + (1.5 if same else 0), 0.45 * n_lines + 1.6),
+                             squeeze=False, sharey=same)
+    for i, (ax, (block, metric)) in enumerate(zip(axes[0], panels)):
+        sel = lines[(lines.block == block) & (lines.metric == metric)]
+        contrasts = order[(block, metric)]
+        for y, contrast in enumerate(contrasts):
+            for k, scope in enumerate(scopes):
+                r = sel[(sel.contrast == contrast) & (sel.scope == scope)]
+                if not len(r):
+                    continue
+                r = r.iloc[0]
+                yy = y + 0.18 * (k - (len(scopes) - 1) / 2)
+                ax.errorbar(r["diff"], yy, xerr=[[r["diff"] - r.ci_low], [r.ci_high - r["diff"]]], fmt="o",
+                            ms=3 if scope != "hard presets" else 5, lw=1 if scope != "hard presets" else 2,
+                            color=colours[scope], label=scope if y == 0 else None)
+        ax.axvline(0, color="grey", ls="--", lw=0.8)
+        if not same or i == 0:
+            ax.set_yticks(range(len(contrasts)), contrasts, fontsize=7)
+            ax.invert_yaxis()
+        else:
+            ax.tick_params(labelleft=False)
+        better = sel.better.iloc[0]
+        ax.set_xlabel(f"Δ {FOREST_LABELS[metric]} ({better} is better)")
+        ax.set_title(f"{block} block", fontsize=9)
+        ax.grid(axis="x", alpha=0.3)
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=len(scopes), fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0, 0.06, 1, 1))
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return lines
+
+
 def _fmt(v: float, digits: int = 2) -> str:
     return f"{v:+.{digits}f}" if np.isfinite(v) else "–"
 
@@ -630,6 +702,8 @@ def build_synthetic_study(*, uri: str = DEFAULT_URI, experiment: str | None = DE
         pd.DataFrame([{**c.__dict__, "verdict": c.verdict} for c in comps]).to_csv(p, index=False,
                                                                                   float_format="%.10g")
         written.append(p)
+        if len(plot_comparisons(comps, out / "comparisons.png")):
+            written.append(out / "comparisons.png")
     if "synthetic_ablation" in tables:
         abl = tables["synthetic_ablation"]
         hard = [x for x in HARD_PRESETS if x in abl.scenes]
@@ -669,7 +743,12 @@ def build_synthetic_study(*, uri: str = DEFAULT_URI, experiment: str | None = DE
         doc += ["## Runs", "", "Seed runs per sweep, preset and method (`runs.csv`): the ok seeds, ATE over them.", "",
                 runs_summary_markdown(summary), ""]
     if comps:
-        doc += ["## Paired comparisons", "", comparisons_markdown(comps), ""]
+        doc += ["## Paired comparisons", ""]
+        if (out / "comparisons.png").is_file():
+            doc += ["Each hard preset alone (its seeds) and the hard presets pooled (presets resampled), for every "
+                    "ablation row against the reference and each one-component contrast:", "",
+                    "![comparisons](comparisons.png)", ""]
+        doc += [comparisons_markdown(comps), ""]
     p = out / "synthetic_study.md"
     p.write_text("\n".join(doc))
     written.append(p)
