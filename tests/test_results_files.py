@@ -43,7 +43,9 @@ def test_the_study_export_rebuilds_the_study_from_the_file_alone(study):
     # the table's cell is the mean of the file's seed runs: the LDR baseline on standard
     cell = per_preset[(per_preset["method"] == "r1_base") & (per_preset["bitdepth"] == 8)
                       & (per_preset["scene"] == "standard")]["ate_rmse_cm"]
-    runs_of = seed_runs[(seed_runs["params.method"] == "baseline_ldr") & (seed_runs["params.scene"] == "standard")]
+    # the table's own sweep: gt_mapping's baseline_ldr runs on standard (GT poses, ATE 0) are another table's
+    runs_of = seed_runs[(seed_runs["params.method"] == "baseline_ldr") & (seed_runs["params.scene"] == "standard")
+                        & (seed_runs["tags.rawslam.sweep"] == "synthetic_ablation")]
     assert len(cell) == 1 and len(runs_of) > 0
     assert float(cell.iloc[0]) == pytest.approx(runs_of["metrics.ate_rmse_cm"].mean(), abs=1e-4)
 
