@@ -7,10 +7,12 @@ dataset: synthetic
 scenes: [standard, sunlit_window, dark_candles, high_contrast]
 fallback_datasets: []
 sweeps: [gt_mapping]
+# each row is compared with its own stream's reference: the 8-bit rows' PSNR is measured against the LDR ground
+# truth, so they are paired with the 8-bit baseline, the 16-bit rows with vanilla HDR
 reference: vanilla_hdr
 columns: [psnr_mu, psnr_mu_clean, psnr, ssim, depth_l1_cm]
 groups:
-  LDR: {palette: ldr}
+  LDR: {palette: ldr, reference: baseline_ldr}
   HDR: {palette: hdr}
 rows:
   - {key: baseline_ldr, label: MonoGS (LDR), group: LDR,

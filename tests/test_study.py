@@ -78,6 +78,40 @@ def test_stressor_variants_and_gt_pose_runs_stay_out_of_the_ordinary_tables():
     assert next(e for e in res.entries if e.row.key == "r1_base").summary["ate_rmse_cm"] == 1.0
 
 
+def test_gt_mapping_pairs_each_stream_with_its_own_reference(tmp_path):
+    """The 8-bit rows' PSNR is measured against the LDR ground truth: with GT poses they are compared with the
+    8-bit baseline (the group's reference), the 16-bit rows with vanilla HDR (the table's)."""
+    recs = []
+    for s in ("standard", "dark_candles"):
+        for seed in range(3):
+            for m, psnr in (("baseline_ldr", 22.0), ("ours_ldr", 23.5), ("vanilla_hdr", 18.0), ("hdr_module", 18.5)):
+                recs.append({**run(m, s, seed, 0.0, gt="true"), "psnr": psnr + 0.01 * seed})
+    res = build_table("gt_mapping", pd.DataFrame(recs))
+    assert res.spec.reference_for(next(r for r in res.spec.rows if r.key == "ours_ldr")) == "baseline_ldr"
+    comps = {(c.row, c.reference): c for c in study_comparisons({"gt_mapping": res})
+             if c.metric == "psnr" and c.scenes == "all"}
+    assert comps[("ours_ldr", "baseline_ldr")].diff == pytest.approx(1.5)
+    assert comps[("hdr_module", "vanilla_hdr")].diff == pytest.approx(0.5)
+    assert not any(ref == "vanilla_hdr" and row in ("baseline_ldr", "ours_ldr") for row, ref in comps)
+    write_table(res, tmp_path)
+    stats = pd.read_csv(tmp_path / "gt_mapping.stats.csv")
+    ldr = stats[(stats.method == "ours_ldr") & (stats.metric == "psnr")]
+    assert ldr["reference"].tolist() == ["baseline_ldr"] and ldr["diff_to_reference"].iloc[0] == pytest.approx(1.5)
+
+
+def test_a_group_reference_must_be_a_row(tmp_path):
+    import shutil
+
+    from rawslam_exp.report.spec import REPORTS_DIR, SpecError
+
+    for f in ("gt_mapping.yaml", "metrics.yaml"):
+        shutil.copy(REPORTS_DIR / f, tmp_path / f)
+    spec = tmp_path / "gt_mapping.yaml"
+    spec.write_text(spec.read_text().replace("reference: baseline_ldr", "reference: nonesuch"))
+    with pytest.raises(SpecError, match=r"groups\.LDR\.reference 'nonesuch'"):
+        load_spec("gt_mapping", tmp_path)
+
+
 def test_stressor_table_has_a_row_per_knob_set_and_a_plot(tmp_path):
     recs = []
     for s in HARD:

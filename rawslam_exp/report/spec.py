@@ -97,6 +97,12 @@ class TableSpec:
     # dataset never stands in for another (a TUM table never shows RawSLAM runs)
     fallback_datasets: list[str] = field(default_factory=lambda: ["synthetic"])
 
+    def reference_for(self, row: Row) -> str | None:
+        """The row a row's comparisons are made against: its group's ``reference`` where the group names one
+        (``groups: {LDR: {reference: baseline_ldr}}``: an 8-bit row is compared with the 8-bit baseline, not
+        with a 16-bit row whose PSNR is measured against another ground truth), else the table's."""
+        return self.groups.get(row.group or "", {}).get("reference", self.reference)
+
     def palette(self, block: Block, row: Row) -> str:
         if block.palette:
             return block.palette
@@ -212,4 +218,8 @@ def load_spec(name: str, reports_dir: Path | str = REPORTS_DIR) -> TableSpec:
                 raise SpecError(f"{path}: column {c!r} is not in reports/metrics.yaml")
     if spec.reference is not None and spec.reference not in keys:
         raise SpecError(f"{path}: reference {spec.reference!r} is not a row key ({', '.join(keys)})")
+    for g, opts in spec.groups.items():
+        ref = (opts or {}).get("reference")
+        if ref is not None and ref not in keys:
+            raise SpecError(f"{path}: groups.{g}.reference {ref!r} is not a row key ({', '.join(keys)})")
     return spec

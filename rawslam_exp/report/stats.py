@@ -43,17 +43,18 @@ def _paired(e: Entry, ref: Entry, metric: str) -> tuple[list[str], np.ndarray]:
 
 def stats_frame(res: TableResult) -> pd.DataFrame:
     """One line per (row, bitdepth, metric): mean, seed std, common-subset mean, and against the reference row
-    (same block): mean paired difference, its bootstrap CI, wins / losses over scenes (direction-aware)."""
+    (same block; the row's group's reference where it names one, ``TableSpec.reference_for``): mean paired difference, its bootstrap CI, wins / losses over scenes (direction-aware)."""
     spec = res.spec
-    refs = {e.block.name: e for e in res.entries if e.row.key == spec.reference}
+    by_key = {(e.row.key, e.block.name): e for e in res.entries}
     out = []
     for e in res.entries:
-        ref = refs.get(e.block.name)
+        reference = spec.reference_for(e.row)
+        ref = by_key.get((reference, e.block.name))
         for m in e.columns:
             met = res.metrics[m]
             rec = {"method": e.row.key, "bitdepth": e.bitdepth, "metric": m, "mean": e.summary.get(m),
                    "std_seeds": seed_std(e, m), "mean_common": e.common.get(m),
-                   "n_common_scenes": len(res.common_scenes), "reference": spec.reference if ref else None,
+                   "n_common_scenes": len(res.common_scenes), "reference": reference if ref else None,
                    "diff_to_reference": np.nan, "ci_low": np.nan, "ci_high": np.nan, "n_paired_scenes": 0,
                    "wins": np.nan, "losses": np.nan}
             if ref is not None and m in ref.columns:

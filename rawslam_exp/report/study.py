@@ -231,13 +231,15 @@ def kendall_complete(res: TableResult, scenes: list[str] | None = None) -> pd.Da
 
 
 def all_comparisons(res: TableResult, scenes: list[str] | None = None) -> list[Comparison]:
-    """Every row against the spec's reference row, per block and metric."""
+    """Every row against its reference row (``TableSpec.reference_for``: the group's, else the table's), per block
+    and metric."""
     out = []
     for e in res.entries:
-        if e.row.key == res.spec.reference:
+        reference = res.spec.reference_for(e.row)
+        if reference is None or e.row.key == reference:
             continue
         for m in e.columns:
-            c = compare(res, e.row.key, res.spec.reference, m, scenes, block=e.block.name)
+            c = compare(res, e.row.key, reference, m, scenes, block=e.block.name)
             if c is not None:
                 out.append(c)
     return out
