@@ -21,6 +21,7 @@ SWITCHES = {  # (bitdepth, loss, param, weighting, ssim_term)
     "ours_ldr": ("8", "reinhard", "log", "scharr", "true"),
     "vanilla_hdr": ("16", "l1", "linear", "none", "false"),
     "hdr_module": ("16", "l1", "log", "none", "false"),
+    "mlp_hdr": ("16", "l1", "mlp", "none", "false"),
     "ours_hdr": ("16", "reinhard", "log", "scharr", "true"),
     "ablation_hdr_reinhard_log": ("16", "reinhard", "log", "none", "false"),
     "ablation_hdr_weight_reinhard_log": ("16", "reinhard", "log", "scharr", "false"),
@@ -80,11 +81,13 @@ def test_stressor_variants_and_gt_pose_runs_stay_out_of_the_ordinary_tables():
 
 def test_gt_mapping_pairs_each_stream_with_its_own_reference(tmp_path):
     """The 8-bit rows' PSNR is measured against the LDR ground truth: with GT poses they are compared with the
-    8-bit baseline (the group's reference), the 16-bit rows with vanilla HDR (the table's)."""
+    8-bit baseline (the group's reference), the 16-bit rows with vanilla HDR (the table's), and the MLP colours
+    also with log colours."""
     recs = []
     for s in ("standard", "dark_candles"):
         for seed in range(3):
-            for m, psnr in (("baseline_ldr", 22.0), ("ours_ldr", 23.5), ("vanilla_hdr", 18.0), ("hdr_module", 18.5)):
+            for m, psnr in (("baseline_ldr", 22.0), ("ours_ldr", 23.5), ("vanilla_hdr", 18.0), ("hdr_module", 18.5),
+                            ("mlp_hdr", 18.2)):
                 recs.append({**run(m, s, seed, 0.0, gt="true"), "psnr": psnr + 0.01 * seed})
     res = build_table("gt_mapping", pd.DataFrame(recs))
     assert res.spec.reference_for(next(r for r in res.spec.rows if r.key == "ours_ldr")) == "baseline_ldr"
@@ -93,6 +96,9 @@ def test_gt_mapping_pairs_each_stream_with_its_own_reference(tmp_path):
     assert comps[("ours_ldr", "baseline_ldr")].diff == pytest.approx(1.5)
     assert comps[("hdr_module", "vanilla_hdr")].diff == pytest.approx(0.5)
     assert not any(ref == "vanilla_hdr" and row in ("baseline_ldr", "ours_ldr") for row, ref in comps)
+    # and the MLP colours against the log parameterisation they are the alternative to (FACTOR_CONTRASTS)
+    assert comps[("mlp_hdr", "hdr_module")].diff == pytest.approx(-0.3)
+    assert comps[("mlp_hdr", "vanilla_hdr")].diff == pytest.approx(0.2)
     write_table(res, tmp_path)
     stats = pd.read_csv(tmp_path / "gt_mapping.stats.csv")
     ldr = stats[(stats.method == "ours_ldr") & (stats.metric == "psnr")]

@@ -50,16 +50,22 @@ FILL = {  # the command that fills each section
 DEFAULT_DIAGNOSE_EXPERIMENT = "rawslam-diagnose"
 CALIB_HARD_CM = 5.0  # issue 9: the LDR baseline's mean ATE above this (or a failure) on some hard preset
 CALIB_STANDARD_CM = 2.0  # ... while every configuration stays below this on standard
-#: Ablation rows that differ in one component only (row, the row without it): what each component does on top
-#: of the others, beside every row against the reference row. (r1 against r1's neighbours is already there.)
-FACTOR_CONTRASTS = (
-    ("r4_reinhard_log", "r3_reinhard"),     # log colours, with Reinhard
-    ("r4_reinhard_log", "r2_log"),          # Reinhard, with log colours
-    ("r7_ssim", "r5_no_ssim"),              # the SSIM term, with Reinhard + log
-    ("r8_full", "r6_weight_no_ssim"),       # the SSIM term, with Reinhard + log + the weighting
-    ("r6_weight_no_ssim", "r5_no_ssim"),    # the Scharr weighting, without SSIM
-    ("r8_full", "r7_ssim"),                 # the Scharr weighting, with SSIM
-)
+#: Per table, rows that differ in one component only (row, the row without it or with the alternative): what
+#: each component does on top of the others, beside every row against the reference row. (The rows next to the
+#: reference are already against it.)
+FACTOR_CONTRASTS = {
+    "synthetic_ablation": (
+        ("r4_reinhard_log", "r3_reinhard"),     # log colours, with Reinhard
+        ("r4_reinhard_log", "r2_log"),          # Reinhard, with log colours
+        ("r7_ssim", "r5_no_ssim"),              # the SSIM term, with Reinhard + log
+        ("r8_full", "r6_weight_no_ssim"),       # the SSIM term, with Reinhard + log + the weighting
+        ("r6_weight_no_ssim", "r5_no_ssim"),    # the Scharr weighting, without SSIM
+        ("r8_full", "r7_ssim"),                 # the Scharr weighting, with SSIM
+    ),
+    # the MLP colours against the log parameterisation they are the alternative to (paper, supplementary
+    # "MLP-based color parameterization": compared with the HDR GS module, not with the full method)
+    "gt_mapping": (("mlp_hdr", "hdr_module"),),
+}
 
 
 @dataclass
@@ -246,7 +252,7 @@ def all_comparisons(res: TableResult, scenes: list[str] | None = None) -> list[C
 
 
 def study_comparisons(tables: dict[str, TableResult]) -> list[Comparison]:
-    """Every row against its table's reference, and in the ablation each of :data:`FACTOR_CONTRASTS`, in each
+    """Every row against its table's reference, and each of the table's :data:`FACTOR_CONTRASTS`, in each
     scope a finding can quote: over all of the table's presets, over the hard presets (the ablation), and on
     each preset alone (when the table has several), so each interval a README states is one line of
     ``comparisons.csv``."""
@@ -263,17 +269,15 @@ def study_comparisons(tables: dict[str, TableResult]) -> list[Comparison]:
                                                for e in res.entries)]
         single = [[s] for s in scenes] if len(scenes) > 1 else []
         for scope in scopes + single:
-            found = all_comparisons(res, scope)
-            if t == "synthetic_ablation":
-                found += factor_contrasts(res, scope)
+            found = all_comparisons(res, scope) + factor_contrasts(res, scope)
             comps += [c for c in found if c.n_pairs or scope in scopes]
     return comps
 
 
 def factor_contrasts(res: TableResult, scenes: list[str] | None = None) -> list[Comparison]:
-    """:data:`FACTOR_CONTRASTS` of an ablation table, per block and metric (pairs whose rows both exist)."""
+    """The table's :data:`FACTOR_CONTRASTS`, per block and metric (pairs whose rows both exist)."""
     out = []
-    for row, without in FACTOR_CONTRASTS:
+    for row, without in FACTOR_CONTRASTS.get(res.spec.name, ()):
         for b in res.spec.blocks:
             e = next((x for x in res.entries if x.row.key == row and x.block.name == b.name), None)
             if e is None:
