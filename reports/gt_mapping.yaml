@@ -7,6 +7,7 @@ dataset: synthetic
 scenes: [standard, sunlit_window, dark_candles, high_contrast]
 fallback_datasets: []
 sweeps: [gt_mapping]
+runs_from_sweeps: true   # only these sweeps' runs: the study's sweeps share one experiment, at different lengths
 # each row is compared with its own stream's reference: the 8-bit rows' PSNR is measured against the LDR ground
 # truth, so they are paired with the 8-bit baseline, the 16-bit rows with vanilla HDR
 reference: vanilla_hdr

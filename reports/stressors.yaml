@@ -11,6 +11,7 @@ scenes: [sunlit_window, dark_candles, high_contrast]
 exclude_scenes: [standard]
 fallback_datasets: []
 sweeps: [stressors]
+runs_from_sweeps: true   # only these sweeps' runs: the study's sweeps share one experiment, at different lengths
 reference: defaults
 plot: [ate_rmse_cm, psnr_mu, psnr]
 # a row whose runs cover fewer presets than another (a partial sweep) gets its mean over the presets all have

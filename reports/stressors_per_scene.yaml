@@ -6,6 +6,7 @@ scenes: [sunlit_window, dark_candles, high_contrast]
 exclude_scenes: [standard]
 fallback_datasets: []
 sweeps: [stressors]
+runs_from_sweeps: true   # only these sweeps' runs: the study's sweeps share one experiment, at different lengths
 reference: defaults
 rows_from: stressors
 blocks:

@@ -8,6 +8,7 @@ dataset: synthetic
 scenes: [standard, sunlit_window, dark_candles, high_contrast]
 fallback_datasets: []
 sweeps: [synthetic_ablation]
+runs_from_sweeps: true   # only these sweeps' runs: the study's sweeps share one experiment, at different lengths
 published: published/ablation.csv
 reference: r1_base
 rows_from: ablation

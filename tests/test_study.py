@@ -118,6 +118,25 @@ def test_a_group_reference_must_be_a_row(tmp_path):
         load_spec("gt_mapping", tmp_path)
 
 
+def test_study_tables_read_their_own_sweeps_only():
+    """The study's sweeps share one experiment at different lengths: a stressor sweep's all-on run (150 frames,
+    scene.synth = defaults) of the same (preset, seed), recorded later, must not replace the ablation's 300-frame
+    run, and the stressor table's all-on row must not take the ablation's."""
+    t0 = pd.Timestamp("2026-12-24 10:00", tz="UTC")
+    ablation = {**run("baseline_ldr", "high_contrast", 0, 4.7), "sweep": "synthetic_ablation", "start_time": t0}
+    stressor = {**run("baseline_ldr", "high_contrast", 0, 2.7), "sweep": "stressors", "cfg.scene.max_frames": "150",
+                "start_time": t0 + pd.Timedelta(hours=3), "run_id": "stressor-run"}
+    df = pd.DataFrame([ablation, stressor])
+    abl = build_table("synthetic_ablation", df)
+    base = next(e for e in abl.entries if e.row.key == "r1_base" and e.block.name == "LDR")
+    assert base.runs["ate_rmse_cm"].tolist() == [4.7]
+    st = build_table("stressors", df)
+    defaults = next(e for e in st.entries if e.row.key == "defaults" and e.block.name == "MonoGS LDR")
+    assert defaults.runs["ate_rmse_cm"].tolist() == [2.7]
+    # frames without a sweep record (older stores) keep every run, as before
+    assert len(default_runs(load_spec("synthetic_ablation"), df.drop(columns="sweep"))) == 2
+
+
 def test_stressor_table_has_a_row_per_knob_set_and_a_plot(tmp_path):
     recs = []
     for s in HARD:

@@ -168,9 +168,12 @@ def _spec_params(spec: TableSpec) -> set[str]:
 
 
 def default_runs(spec: TableSpec, runs: pd.DataFrame) -> pd.DataFrame:
-    """``runs`` without those whose ``DEFAULT_PARAMS`` differ from the default, unless the spec matches on them."""
+    """``runs`` without those whose ``DEFAULT_PARAMS`` differ from the default, unless the spec matches on them;
+    with ``runs_from_sweeps``, only the runs of the spec's sweeps (runs without a sweep record are kept)."""
     named = _spec_params(spec)
     runs = with_current_names(runs)
+    if spec.runs_from_sweeps and "sweep" in runs.columns:
+        runs = runs[runs["sweep"].isna() | runs["sweep"].isin(spec.sweeps)]
     for param, default in DEFAULT_PARAMS.items():
         if param in named or param not in runs.columns:
             continue

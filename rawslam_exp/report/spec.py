@@ -96,6 +96,10 @@ class TableSpec:
     # datasets shown when the store has no run of ``dataset`` (smoke sweeps run on synthetic scenes); a real
     # dataset never stands in for another (a TUM table never shows RawSLAM runs)
     fallback_datasets: list[str] = field(default_factory=lambda: ["synthetic"])
+    # read only the runs of ``sweeps`` (their ``rawslam.sweep`` tag): where sweeps of one experiment run the same
+    # configuration under another protocol (the study's stressors at 150 frames, its ablation at 300), a cell
+    # must not take another sweep's run of the same (scene, seed)
+    runs_from_sweeps: bool = False
 
     def reference_for(self, row: Row) -> str | None:
         """The row a row's comparisons are made against: its group's ``reference`` where the group names one
@@ -179,7 +183,10 @@ def load_spec(name: str, reports_dir: Path | str = REPORTS_DIR) -> TableSpec:
                      toggles=list(data.get("toggles") or []),
                      toggles_tex=list(data.get("toggles_tex") or data.get("toggles") or []),
                      common_subset=list(data.get("common_subset") or []), plot=list(data.get("plot") or []),
-                     fallback_datasets=[str(d) for d in data.get("fallback_datasets", ["synthetic"]) or []])
+                     fallback_datasets=[str(d) for d in data.get("fallback_datasets", ["synthetic"]) or []],
+                     runs_from_sweeps=bool(data.get("runs_from_sweeps", False)))
+    if spec.runs_from_sweeps and not spec.sweeps:
+        raise SpecError(f"{path}: runs_from_sweeps needs the table's 'sweeps'")
     if layout == "dataset":
         return spec
     if data.get("blocks"):
