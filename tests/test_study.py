@@ -156,6 +156,19 @@ def test_stressor_table_has_a_row_per_knob_set_and_a_plot(tmp_path):
     assert row["diff_to_reference"].min() == pytest.approx(-5.0)  # against the all-on row of the same block
 
 
+def test_stressor_plot_names_the_presets_and_methods_that_ran():
+    """A stressor sweep run on one preset for one method so far: the title names that preset, not the spec's
+    three, and the panels give no bar slot to the methods without runs."""
+    from rawslam_exp.report.table_plots import plotted_blocks, plotted_scenes
+
+    recs = [run("baseline_ldr", "high_contrast", seed, 3.0, synth=k) for k in ("defaults", "sensor_noise=false")
+            for seed in range(2)]
+    res = build_table("stressors", pd.DataFrame(recs))
+    assert plotted_scenes(res) == ["high_contrast"]
+    assert [b.name for b in plotted_blocks(res, "ate_rmse_cm")] == ["MonoGS LDR"]
+    assert plotted_blocks(res, "psnr_mu") == []
+
+
 def test_calibration_counts_frames_of_its_own_scenes_only():
     from rawslam_exp.report.study import calibration
 

@@ -12,6 +12,19 @@ from rawslam_exp.report.aggregate import FAIL, OK, TableResult
 BLOCK_COLOURS = ("#d62728", "#2ca02c", "#ff7f0e", "#1f77b4", "#9467bd", "#8c564b")
 
 
+def plotted_blocks(res: TableResult, metric: str) -> list:
+    """The blocks drawn in ``metric``'s panel: those with the metric and with runs (a method not run yet takes no
+    bar slot)."""
+    return [b for b in res.spec.blocks if metric in b.columns and any(e.block.name == b.name for e in res.entries)]
+
+
+def plotted_scenes(res: TableResult) -> list[str]:
+    """The table's scenes that some entry has runs on: what the title names (a stressor sweep run on one preset
+    says so, not the spec's three)."""
+    return [s for s in res.scenes
+            if any(s in e.per_scene.index and int(e.per_scene.at[s, "n_runs"]) > 0 for e in res.entries)]
+
+
 def plot_table(res: TableResult, path: Path | str) -> Path | None:
     """Draw the spec's ``plot`` metrics; None (nothing written) when no entry has any of them."""
     metrics = [m for m in res.spec.plot if any(m in e.columns for e in res.entries)]
@@ -26,7 +39,7 @@ def plot_table(res: TableResult, path: Path | str) -> Path | None:
     fig, axes = plt.subplots(len(metrics), 1, figsize=(max(6.0, 1.1 * len(rows) + 2), 2.8 * len(metrics)),
                              squeeze=False)
     for ax, m in zip(axes[:, 0], metrics):
-        blocks = [b for b in res.spec.blocks if m in b.columns]
+        blocks = plotted_blocks(res, m)
         width = 0.8 / max(len(blocks), 1)
         values = []
         for j, b in enumerate(blocks):
@@ -53,7 +66,8 @@ def plot_table(res: TableResult, path: Path | str) -> Path | None:
         ax.set_xticklabels([r.label for r in rows], rotation=20, ha="right", fontsize=8)
         ax.grid(axis="y", alpha=0.3)
         ax.legend(fontsize=7, ncol=len(blocks))
-    fig.suptitle(res.spec.title + (f"\n({', '.join(res.scenes)})" if res.scenes else ""), fontsize=9)
+    scenes = plotted_scenes(res)
+    fig.suptitle(res.spec.title + (f"\n({', '.join(scenes)})" if scenes else ""), fontsize=9)
     fig.tight_layout()
     path = Path(path)
     fig.savefig(path, dpi=130)
