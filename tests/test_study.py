@@ -158,8 +158,8 @@ def test_stressor_table_has_a_row_per_knob_set_and_a_plot(tmp_path):
 
 def test_stressor_plot_names_the_presets_and_methods_that_ran():
     """A stressor sweep run on one preset for one method so far: the title names that preset, not the spec's
-    three, and the panels give no bar slot to the methods without runs."""
-    from rawslam_exp.report.table_plots import plotted_blocks, plotted_scenes
+    three, the panels give no bar slot to the methods without runs, and the dots show the seeds."""
+    from rawslam_exp.report.table_plots import plotted_blocks, plotted_dots, plotted_scenes
 
     recs = [run("baseline_ldr", "high_contrast", seed, 3.0, synth=k) for k in ("defaults", "sensor_noise=false")
             for seed in range(2)]
@@ -167,6 +167,13 @@ def test_stressor_plot_names_the_presets_and_methods_that_ran():
     assert plotted_scenes(res) == ["high_contrast"]
     assert [b.name for b in plotted_blocks(res, "ate_rmse_cm")] == ["MonoGS LDR"]
     assert plotted_blocks(res, "psnr_mu") == []
+    # one preset: the dots are the seeds (the spread the one-preset interval rests on), not the one mean
+    recs = [run("baseline_ldr", "high_contrast", seed, 3.0 + seed) for seed in range(3)]
+    recs += [run("baseline_ldr", s, 0, 5.0) for s in ("sunlit_window", "dark_candles")]
+    res = build_table("stressors", pd.DataFrame(recs[:3]))
+    assert sorted(plotted_dots(res.entries[0], "ate_rmse_cm")) == [3.0, 4.0, 5.0]
+    res = build_table("stressors", pd.DataFrame(recs))
+    assert sorted(plotted_dots(res.entries[0], "ate_rmse_cm")) == [4.0, 5.0, 5.0]  # per-preset means
 
 
 def test_calibration_counts_frames_of_its_own_scenes_only():

@@ -1,6 +1,7 @@
 """``TABLE.png`` for specs with ``plot: [metric, …]``: one panel per metric, a group of bars per row (one bar
 per block: the stressor table's methods), bar = the across-scene mean, dots = the per-scene means, so a knob
-that matters on one preset only is still visible. A row whose scenes all failed in a block gets an "F"."""
+that matters on one preset only is still visible; where an entry has runs on one preset only, the dots are its
+seeds instead (the spread its interval rests on). A row whose scenes all failed in a block gets an "F"."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -23,6 +24,16 @@ def plotted_scenes(res: TableResult) -> list[str]:
     says so, not the spec's three)."""
     return [s for s in res.scenes
             if any(s in e.per_scene.index and int(e.per_scene.at[s, "n_runs"]) > 0 for e in res.entries)]
+
+
+def plotted_dots(e, metric: str) -> list[float]:
+    """The dots drawn on an entry's bar: its per-scene means, or its seeds' values when one scene has runs."""
+    ok = e.per_scene[e.per_scene["state"] == OK][metric].dropna()
+    if len(ok) == 1:
+        seeds = e.seed_table(metric)
+        if not seeds.empty and ok.index[0] in seeds.index:
+            return [float(v) for v in seeds.loc[ok.index[0]].dropna().values]
+    return [float(v) for v in ok.values]
 
 
 def plot_table(res: TableResult, path: Path | str) -> Path | None:
@@ -53,9 +64,9 @@ def plot_table(res: TableResult, path: Path | str) -> Path | None:
                 v = e.summary.get(m)
                 if v is not None and np.isfinite(v):
                     ax.bar(x, v, width * 0.9, color=colour, alpha=0.75, label=b.name if i == 0 else None)
-                ok = e.per_scene[e.per_scene["state"] == OK][m].dropna()
-                ax.plot([x] * len(ok), ok.values, "k.", ms=3)
-                values += list(ok.values)
+                dots = plotted_dots(e, m)
+                ax.plot([x] * len(dots), dots, "k.", ms=3)
+                values += dots
                 if (e.per_scene["state"] == FAIL).any():
                     ax.annotate("F", (x, 0), ha="center", va="bottom", color="red", fontsize=8, weight="bold")
         met = res.metrics[m]
