@@ -43,7 +43,8 @@ def _paired(e: Entry, ref: Entry, metric: str) -> tuple[list[str], np.ndarray]:
 
 def stats_frame(res: TableResult) -> pd.DataFrame:
     """One line per (row, bitdepth, metric): mean, seed std, common-subset mean, and against the reference row
-    (same block; the row's group's reference where it names one, ``TableSpec.reference_for``): mean paired difference, its bootstrap CI, wins / losses over scenes (direction-aware)."""
+    (same block; the row's group's reference where it names one, ``TableSpec.reference_for``): mean paired
+    difference, its bootstrap CI, wins / losses over scenes (direction-aware)."""
     spec = res.spec
     by_key = {(e.row.key, e.block.name): e for e in res.entries}
     out = []
