@@ -47,3 +47,55 @@ def test_smoke_bench_with_two_rounds_writes_the_summary(tmp_path):
     smoke = d["summary"]["smoke"]
     assert len(smoke["ratios"]) == 2 and all(r > 0 for r in smoke["ratios"])
     assert smoke["methods"]["ours_hdr"]["fps"] == [c["fps"] for c in d["cases"] if c["method"] == "ours_hdr"]
+
+
+class _Recorder:
+    """A backbone that logs (method, frame) and stops where told."""
+
+    def __init__(self, name, log, stop_at=None):
+        self.name, self.log, self.stop_at = name, log, stop_at
+
+    def process(self, frame):
+        from backbones import BackboneStopped
+
+        self.log.append((self.name, frame))
+        if frame == self.stop_at:
+            raise BackboneStopped("diverged")
+
+
+def test_interleaved_runs_feed_one_frame_each_in_alternating_order(monkeypatch):
+    from types import SimpleNamespace
+
+    from rawslam_exp.bench import slam
+
+    log = []
+    frames = {"a": [0, 1, 2, 3], "b": [0, 1, 2, 3]}
+    stops = {"a": None, "b": 2}
+
+    def prepared(method, size, **_):
+        return None, SimpleNamespace(frames=frames[method]), _Recorder(method, log, stops[method])
+
+    monkeypatch.setattr(slam, "_prepared", prepared)
+    monkeypatch.setattr(slam, "_case", lambda m, scene, size, sc, bb, wall, early, prof: {"method": m, "early": early})
+    cases = slam.measure_interleaved(["a", "b"], "smoke", scene="x", frames=None)
+    # A B, B A, A B (b stops at its frame 2), then a alone
+    assert log == [("a", 0), ("b", 0), ("b", 1), ("a", 1), ("a", 2), ("b", 2), ("a", 3)]
+    assert cases == [{"method": "a", "early": None}, {"method": "b", "early": "diverged"}]
+
+
+def test_an_interleaved_run_computes_what_it_computes_alone():
+    """Lockstep changes when a frame runs, never what it computes: each backbone keeps its own state and RNG."""
+    from rawslam_exp.bench.slam import measure, measure_interleaved
+
+    methods = ["ours_hdr", "vanilla_hdr"]
+    together = measure_interleaved(methods, "smoke", scene="synthetic/standard", frames=None, profile=True)
+    for case in together:
+        alone = measure(case["method"], "smoke", scene="synthetic/standard", frames=None, profile=True)
+        assert case["n_frames"] == alone["n_frames"] > 3
+        assert case["ate_rmse_cm"] == alone["ate_rmse_cm"] and case["n_gaussians"] == alone["n_gaussians"]
+        # each profile recorded its own method's iterations and renders, no more and no fewer
+        for phase in ("tracking", "mapping"):
+            got, want = case["profile"][phase], alone["profile"][phase]
+            assert got["iterations"] == want["iterations"] > 0
+            assert got["renders_per_iteration"] == want["renders_per_iteration"]
+    assert together[0]["method"] == "ours_hdr" and together[1]["method"] == "vanilla_hdr"

@@ -10,6 +10,10 @@ median FPS and the median of the per-round ours/vanilla ratios (each round's two
 On a shared VM a single run's FPS moved by up to 2.5× within minutes (0.76–1.86 FPS for one commit on
 2026-12-20; README, "Benchmarks").
 
+``--interleave``: the methods in lockstep instead, one frame each in turn (:func:`measure_interleaved`), so the
+host's drift reaches both within a frame of each other; each round is one interleaved pair, and ``--repeats``
+still alternates which method starts.
+
 ``--profile``: also the per-phase table (``engine.render.profile``): for tracking and mapping iterations
 separately, ms per iteration in rasterizer forward, loss forward, rasterizer backward, the rest of the
 backward, optimiser step and bookkeeping (the phase's wall time minus those), iterations per frame and the
@@ -63,12 +67,11 @@ def phase_table(prof, res, n_frames: int) -> dict:
     return out
 
 
-def measure(method: str, size: str, *, scene: str, frames: int | None, seed: int = 0,
-            profile: bool = False) -> dict:
+def _prepared(method: str, size: str, *, scene: str, frames: int | None, seed: int = 0):
+    """A method's configured scene (decoded outside the clock), warm kernels and a fresh backbone."""
     from backbones import make_backbone
     from rawslam_exp.compose import compose
-    from rawslam_exp.eval.trajectory import ate
-    from rawslam_exp.runner import open_configured_scene, run_frames, scene_info, set_threads, warm_up_kernels
+    from rawslam_exp.runner import open_configured_scene, scene_info, set_threads, warm_up_kernels
 
     overrides = [f"method={method}", f"scene={scene}", *SIZES[size]]
     if frames:
@@ -79,27 +82,82 @@ def measure(method: str, size: str, *, scene: str, frames: int | None, seed: int
     if hasattr(sc, "preload"):
         sc.preload()  # decode (or map the cache) outside the timed loop
     warm_up_kernels(cfg)
-    backbone = make_backbone(str(cfg.backbone.name), cfg, scene_info(sc), seed)
-    from contextlib import nullcontext
+    return cfg, sc, make_backbone(str(cfg.backbone.name), cfg, scene_info(sc), seed)
 
-    from rawslam_exp.engine.render.profile import profiling
 
-    with profiling() if profile else nullcontext() as prof:
-        t0 = time.perf_counter()
-        early = run_frames(cfg, sc, backbone, progress=True, label=f"{method}/{size}")
-        wall = time.perf_counter() - t0
+def _case(method: str, scene: str, size: str, sc, backbone, wall: float, early, prof) -> dict:
+    """One run's row: FPS from the backbone's own tracking + mapping clocks, ATE, map size, threads, profile."""
+    from rawslam_exp.eval.trajectory import ate
+
     res = backbone.result()
     n = res.n_frames
     err = ate(np.asarray(sc.gt_c2w)[res.frame_indices], res.est_c2w).rmse_cm if n >= 3 and res.finite else None
     case = {"method": method, "scene": scene, "size": size, "width": sc.width, "height": sc.height, "n_frames": n,
-            "fps": n / max(1e-9, res.tracking_s + res.mapping_s), "wall_fps": n / wall,
+            "fps": n / max(1e-9, res.tracking_s + res.mapping_s), "wall_fps": n / max(1e-9, wall),
             "tracking_ms_per_frame": 1e3 * res.tracking_s / max(1, n),
             "mapping_ms_per_frame": 1e3 * res.mapping_s / max(1, n), "ate_rmse_cm": err,
             "n_gaussians": res.n_gaussians, "n_keyframes": len(res.keyframes), "early_stop": early,
             **threads_info()}
-    if profile:
+    if prof is not None:
         case["profile"] = phase_table(prof, res, n)
     return case
+
+
+def measure(method: str, size: str, *, scene: str, frames: int | None, seed: int = 0,
+            profile: bool = False) -> dict:
+    """One method's run on its own."""
+    from contextlib import nullcontext
+
+    from rawslam_exp.engine.render.profile import profiling
+    from rawslam_exp.runner import run_frames
+
+    cfg, sc, backbone = _prepared(method, size, scene=scene, frames=frames, seed=seed)
+    with profiling() if profile else nullcontext() as prof:
+        t0 = time.perf_counter()
+        early = run_frames(cfg, sc, backbone, progress=True, label=f"{method}/{size}")
+        wall = time.perf_counter() - t0
+    return _case(method, scene, size, sc, backbone, wall, early, prof)
+
+
+def measure_interleaved(methods: list[str], size: str, *, scene: str, frames: int | None, seed: int = 0,
+                        profile: bool = False) -> list[dict]:
+    """The methods' runs in lockstep, one frame each in turn: frame i of every method before frame i + 1 of any,
+    the order alternating per frame (A B, B A, …). Each method's FPS is still its own tracking + mapping time,
+    but a host that speeds up or slows down (this VM: 1.5× within 40 minutes) now affects both methods within
+    a frame of each other instead of a run apart, so their ratio is the code's and not the host's.
+
+    Each backbone keeps its own state and RNG (``backbones.base``: a seeded generator per backbone), so a run
+    computes what it computes alone (``tests/test_bench_slam.py`` checks the trajectories); with ``profile``
+    each has its own :class:`~rawslam_exp.engine.render.profile.PhaseProfile`, recording only during its
+    frames."""
+    from contextlib import nullcontext
+
+    from backbones import BackboneStopped
+    from rawslam_exp.console import progress_bar
+    from rawslam_exp.engine.render.profile import PhaseProfile, profiling
+
+    runs = {m: _prepared(m, size, scene=scene, frames=frames, seed=seed) for m in methods}
+    profs = {m: PhaseProfile() if profile else None for m in methods}
+    wall = dict.fromkeys(methods, 0.0)
+    early: dict[str, str | None] = dict.fromkeys(methods)
+    n = max(len(sc.frames) for _, sc, _ in runs.values())
+    with progress_bar() as bar:
+        tasks = {m: bar.add_task(f"{m}/{size} (interleaved)", total=len(runs[m][1].frames)) for m in methods}
+        for i in range(n):
+            for m in abba_order(methods, i):
+                _, sc, backbone = runs[m]
+                if early[m] is not None or i >= len(sc.frames):
+                    continue
+                frame = sc.frames[i]
+                with profiling(profs[m]) if profile else nullcontext():
+                    t0 = time.perf_counter()
+                    try:
+                        backbone.process(frame)
+                    except BackboneStopped as stop:
+                        early[m] = str(stop)
+                    wall[m] += time.perf_counter() - t0
+                bar.update(tasks[m], advance=1)
+    return [_case(m, scene, size, runs[m][1], runs[m][2], wall[m], early[m], profs[m]) for m in methods]
 
 
 PROFILE_COLS = (("raster_fwd", "r.fwd"), ("loss_fwd", "loss"), ("raster_bwd", "r.bwd"),
@@ -156,17 +214,24 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--methods", default=",".join(METHODS), help=f"comma list of methods (default {','.join(METHODS)})")
     ap.add_argument("--repeats", type=int, default=1,
                     help="run each method this many times in ABBA order; report medians (default 1)")
+    ap.add_argument("--interleave", action="store_true",
+                    help="run the methods in lockstep, one frame each in turn (order alternating per frame), so a "
+                         "host whose speed drifts affects both alike; each round is one interleaved pair")
     args = ap.parse_args(argv)
     if args.repeats < 1:
         ap.error(f"--repeats must be at least 1, got {args.repeats}")
     methods = args.methods.split(",")
     cases = []
     for size in args.sizes.split(","):
+        frames = args.frames if size == "default" else None
         for rnd in range(args.repeats):
-            for method in abba_order(methods, rnd):
-                case = measure(method, size, scene=args.scene, frames=args.frames if size == "default" else None,
-                               profile=args.profile)
-                cases.append({**case, "repeat": rnd})
+            if args.interleave:
+                run = measure_interleaved(abba_order(methods, rnd), size, scene=args.scene, frames=frames,
+                                          profile=args.profile)
+            else:
+                run = [measure(m, size, scene=args.scene, frames=frames, profile=args.profile)
+                       for m in abba_order(methods, rnd)]
+            cases.extend({**case, "repeat": rnd, "interleaved": args.interleave} for case in run)
     table = Table(title=f"SLAM throughput ({torch.get_num_threads()} threads)")
     for col in ("method", "size", "round", "WxH", "frames", "fps", "track ms/f", "map ms/f", "ATE cm"):
         table.add_column(col)
@@ -187,6 +252,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         with open(args.json, "w") as fh:
             json.dump({"threads": torch.get_num_threads(), **threads_info(), "repeats": args.repeats,
+                       "interleaved": args.interleave,
                        "summary": summary, "cases": cases}, fh, indent=2)
     return 0
 

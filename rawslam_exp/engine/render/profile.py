@@ -138,14 +138,15 @@ class PhaseProfile:
 
 
 @contextmanager
-def profiling():
-    """Record a :class:`PhaseProfile` while the block runs (not reentrant)."""
+def profiling(prof: PhaseProfile | None = None):
+    """Record a :class:`PhaseProfile` while the block runs (not reentrant); ``prof``: go on recording into
+    that one (``bench slam --interleave`` keeps one per method and records each only during its frames)."""
     global _ACTIVE
     if _ACTIVE is not None:
         raise RuntimeError("engine.render.profile.profiling() is already active")
     from torch.optim.optimizer import register_optimizer_step_post_hook, register_optimizer_step_pre_hook
 
-    prof = PhaseProfile()
+    prof = PhaseProfile() if prof is None else prof
     original = torch.Tensor.backward
 
     def backward(tensor, *args, **kwargs):
@@ -157,6 +158,7 @@ def profiling():
     try:
         yield prof
     finally:
+        prof._close_loss(time.perf_counter())  # a loss still being built when recording stops ends here
         _ACTIVE = None
         torch.Tensor.backward = original
         for h in handles:
