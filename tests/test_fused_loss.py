@@ -318,6 +318,14 @@ def test_eleven_tap_window_kernels_are_the_general_ones_bit_for_bit(shape, dtype
         general(stack, k, H_, W_, want)
         eleven(stack, k, H_, W_, got)
         assert np.array_equal(got, want), (general.__name__, float(np.nanmax(np.abs(got - want))))
+    # the moments formed while the rows are read: the stack's kernel, then the window
+    xs, ys = stack[: 3 * H_ * W_], stack[3 * H_ * W_: 6 * H_ * W_]
+    moments = np.empty(9 * H_ * W_, k.dtype)
+    pk.ssim_moments(xs, ys, moments)
+    want, got = np.empty_like(moments), np.full_like(moments, np.nan)
+    pk.window_filter(moments, k, H_, W_, want)
+    pk.ssim_window_11(xs, ys, k, H_, W_, got)
+    assert np.array_equal(got, want), float(np.nanmax(np.abs(got - want)))
 
 
 @pytest.mark.parametrize("dtype", [torch.float32, torch.float64])

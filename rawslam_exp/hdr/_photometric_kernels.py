@@ -20,7 +20,8 @@ tonemap's power is torch's vectorised ``pow``, in place between the kernels). Th
 reflect pad, an 11-tap Gaussian along rows, then along columns. :func:`window_filter` and its adjoint are tap-outer,
 pixel-inner row updates for any window; ``window_filter_11`` and ``window_filter_adjoint_11`` form the same sums
 in the same order for the 11-tap window as one fused multiply-add chain per output, vectorised across the row,
-and equal them bit for bit (``tests/test_fused_loss.py``). The nine maps run in parallel.
+and equal them bit for bit (``tests/test_fused_loss.py``); they run serially (waking the second OpenMP worker
+costs more than it saves at these sizes), and ``ssim_window_11`` forms the moments as it reads the rows.
 """
 from __future__ import annotations
 
@@ -111,20 +112,41 @@ def window_filter_adjoint(g, k, H, W, out):
                 out[o0 + W - 1 - p + u] += row[W + 2 * p - 1 - u]
 
 
-@njit(parallel=True, cache=True, fastmath=FM, error_model="numpy")
-def window_filter_11(src, k, H, W, out):
-    """:func:`window_filter` for the 11-tap SSIM window, the same sums in the same order (bit for bit): each
-    output is one chain of 11 fused multiply-adds over the taps, vectorised across the row, instead of 11 passes
-    that load and store the partial sums (2–2.5× faster at 160×90)."""
+@njit(inline="always", fastmath=FM, error_model="numpy")
+def _row_11(src, r0, W, moment, ys, row):
+    """row = the moment map's row at ``src[r0 : r0 + W]`` with 5 reflected columns each side: moment 0 the value
+    itself, 1 its square, 2 its product with ``ys`` (:func:`ssim_moments`' three maps, the same products). The
+    middle is a straight copy loop (vectorised), the border ten reads are scalar."""
+    p = 5
+    b = np.uint64(r0)
+    for x in range(W):
+        u = b + np.uint64(x)
+        v = src[u]
+        row[np.uint64(x + p)] = v if moment == 0 else (v * v if moment == 1 else v * ys[u])
+    for u in range(p):
+        row[u] = row[2 * p - u]                       # padded u reads column p − u
+        row[W + p + u] = row[W + p - 2 - u]           # padded W + p + u reads column W − 2 − u
+
+
+@njit(inline="always", fastmath=FM, error_model="numpy")
+def _filter_11(src, ys, moments, k, H, W, out):
+    """The 11-tap window along rows then columns of each map (see :func:`window_filter_11`); with ``moments``
+    the maps are :func:`ssim_moments`' stack of ``src`` and ``ys`` formed while the rows are read."""
     p = 5
     k0, k1, k2, k3, k4, k5, k6, k7, k8, k9, k10 = k[0], k[1], k[2], k[3], k[4], k[5], k[6], k[7], k[8], k[9], k[10]
-    n_maps = src.shape[0] // (H * W)
-    for c in prange(n_maps):
+    n_maps = out.shape[0] // (H * W)
+    n_src = src.shape[0]
+    row = np.empty(W + 2 * p, src.dtype)
+    tmp = np.empty(H * W, src.dtype)
+    for c in range(n_maps):
         base = c * H * W
-        row = np.empty(W + 2 * p, src.dtype)
-        tmp = np.empty(H * W, src.dtype)
+        moment = 0
+        src0 = base
+        if moments:                                   # map c: moment c // C of the (C·H·W,) image, channel c % C
+            moment = base // n_src
+            src0 = base - moment * n_src
         for i in range(H):
-            _padded_row(src, base + i * W, W, p, row)
+            _row_11(src, src0 + i * W, W, moment, ys, row)
             t0 = np.uint64(i * W)
             for x in range(W):
                 v = np.uint64(x)
@@ -169,36 +191,72 @@ def window_filter_11(src, k, H, W, out):
                 out[o0 + v] = acc
 
 
+@njit(cache=True, fastmath=FM, error_model="numpy")
+def window_filter_11(src, k, H, W, out):
+    """:func:`window_filter` for the 11-tap SSIM window, the same sums in the same order (bit for bit): each
+    output is one chain of 11 fused multiply-adds over the taps, vectorised across the row, instead of 11 passes
+    that load and store the partial sums. Serial: at 160×90 waking the second OpenMP worker (~40 µs with the
+    passive wait, ``rawslam_exp/__init__.py``) cost more than it saved (0.064 ms serial against 0.071 ms in
+    parallel, 9 maps, quiet microbenchmark 2026-12-24)."""
+    _filter_11(src, src, False, k, H, W, out)
+
+
+@njit(cache=True, fastmath=FM, error_model="numpy")
+def ssim_window_11(xs, ys, k, H, W, out):
+    """out = :func:`window_filter_11` of :func:`ssim_moments`' stack [xs, xs², xs·ys] (3·len(xs),), the stack
+    formed row by row as the filter reads it (bit for bit the two kernels, without the stack's pass)."""
+    _filter_11(xs, ys, True, k, H, W, out)
+
+
 @njit(cache=True, fastmath={"contract"}, error_model="numpy")
-def _border_row(tmp, r0, k, W, row):
-    """row[u] for the padded columns the border outputs read (u ≤ 2p, u ≥ W − 1), tap-outer as the scatter
-    accumulates them: independent chains across u, branch-free ranges (a select would split the fma)."""
+def _border_columns_11(tl, tr, k, W, H, lb, rb):
+    """The padded row where the border outputs read it, for every row at once: ``lb[u, i]`` (u ≤ 10) and
+    ``rb[u − lo2, i]`` (u ≥ lo2 = max(W − 1, 11)) = Σ k[t]·tmp[i, u − t] over the t with 0 ≤ u − t ≤ W − 1, tap
+    ascending as the scatter accumulates them, each sum a chain that starts from 0 (contraction only, no
+    reassociation), vectorised across the rows. ``tl[j]`` = column j of tmp, ``tr[r]`` = column W − 11 + r."""
     p = 5
+    lo2 = max(W - 1, 2 * p + 1)
+    zero = tl.dtype.type(0.0)
     for u in range(2 * p + 1):
-        row[u] = 0.0
-    lo2 = max(W - 1, 2 * p + 1)                 # the right block, where it does not overlap the left one
+        for i in range(H):
+            lb[u, i] = zero
+        for t in range(11):
+            j = u - t
+            if j >= 0 and j <= W - 1:
+                kt = k[t]
+                for i in range(H):
+                    lb[u, i] += kt * tl[j, i]
     for u in range(lo2, W + 2 * p):
-        row[u] = 0.0
-    for t in range(11):
-        kt = k[t]
-        for u in range(t, min(2 * p, t + W - 1) + 1):
-            row[u] += kt * tmp[r0 + np.uint64(u - t)]
-        for u in range(max(lo2, t), t + W):
-            row[u] += kt * tmp[r0 + np.uint64(u - t)]
+        for i in range(H):
+            rb[u - lo2, i] = zero
+        for t in range(11):
+            j = u - t
+            if j >= 0 and j <= W - 1:
+                kt = k[t]
+                r = j - (W - 11)
+                for i in range(H):
+                    rb[u - lo2, i] += kt * tr[r, i]
 
 
-@njit(parallel=True, cache=True, fastmath=FM, error_model="numpy")
+@njit(cache=True, fastmath=FM, error_model="numpy")
 def window_filter_adjoint_11(g, k, H, W, out):
     """:func:`window_filter_adjoint` for the 11-tap window, bit for bit: rows and columns whose sum is the plain
     11-tap chain (no reflected or missing tap, no border fold) are that chain in the scatter's order (source row
-    ascending for Vᵀ, tap ascending for Hᵀ); the border rows and columns go through the scatter itself."""
+    ascending for Vᵀ, tap ascending for Hᵀ); the border rows go through the scatter itself, the border columns
+    through the scatter's sums for all rows at once (:func:`_border_columns_11`), then the fold. Serial, as
+    :func:`window_filter_11` (0.102 ms against 0.114 ms in parallel, 9 maps at 160×90)."""
     p = 5
     K = 11
     k0, k1, k2, k3, k4, k5, k6, k7, k8, k9, k10 = k[0], k[1], k[2], k[3], k[4], k[5], k[6], k[7], k[8], k[9], k[10]
     n_maps = g.shape[0] // (H * W)
-    for c in prange(n_maps):
+    lo2 = max(W - 1, 2 * p + 1)
+    tmp = np.empty(H * W, g.dtype)
+    tl = np.empty((2 * p + 1, H), g.dtype)
+    tr = np.empty((2 * p + 1, H), g.dtype)
+    lb = np.empty((2 * p + 1, H), g.dtype)
+    rb = np.empty((2 * p + 1, H), g.dtype)
+    for c in range(n_maps):
         base = c * H * W
-        tmp = np.empty(H * W, g.dtype)
         # Vᵀ, rows whose sum has the 11 direct terms only: in the scatter's order (source row ascending)
         for j in range(p + 1, H - 1 - p):
             s0 = np.uint64(base + (j - p) * W)
@@ -228,7 +286,15 @@ def window_filter_adjoint_11(g, k, H, W, out):
                 j = _reflect(i + t - p, H)
                 if j < p + 1 or j >= H - 1 - p:
                     _axpy(k[t], g, base + i * W, tmp, j * W, W)
-        row = np.empty(W + 2 * p, g.dtype)
+        # Hᵀ's border columns: the columns they read, transposed, then their sums across all rows
+        for i in range(H):
+            for j in range(min(2 * p, W - 1) + 1):
+                tl[j, i] = tmp[i * W + j]
+            for r in range(2 * p + 1):
+                col = W - 11 + r
+                if col >= 0:
+                    tr[r, i] = tmp[i * W + col]
+        _border_columns_11(tl, tr, k, W, H, lb, rb)
         for i in range(H):
             r0 = np.uint64(i * W)
             o0 = np.uint64(base + i * W)
@@ -247,14 +313,15 @@ def window_filter_adjoint_11(g, k, H, W, out):
                 acc += k9 * tmp[v - np.uint64(4)]
                 acc += k10 * tmp[v - np.uint64(5)]
                 out[o0 + np.uint64(x)] = acc
-            # the padded row where the border columns read it, then the original fold
-            _border_row(tmp, r0, k, W, row)
-            for x in range(W):
-                if x < p + 1 or x >= W - 1 - p:
-                    out[o0 + np.uint64(x)] = row[p + x]
+            # the border columns from the padded row's sums, then the reflect border's fold
+            for x in range(min(p + 1, W)):                # x < p + 1 or x ≥ W − 1 − p, ascending
+                out[o0 + np.uint64(x)] = lb[p + x, i]
+            for x in range(max(p + 1, W - 1 - p), W):
+                u = p + x
+                out[o0 + np.uint64(x)] = lb[u, i] if u <= 2 * p else rb[u - lo2, i]
             for u in range(p):
-                out[o0 + np.uint64(p - u)] += row[u]
-                out[o0 + np.uint64(W - 1 - p + u)] += row[W + 2 * p - 1 - u]
+                out[o0 + np.uint64(p - u)] += lb[u, i]
+                out[o0 + np.uint64(W - 1 - p + u)] += rb[W + 2 * p - 1 - u - lo2, i]
 
 
 @njit(cache=True, fastmath=FM, error_model="numpy")

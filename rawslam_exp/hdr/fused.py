@@ -417,10 +417,13 @@ def _kernel_pass(render: Tensor, a, b, opacity: Tensor | None, target: Photometr
         if tonemap16:
             torch.from_numpy(xs).pow_(1.0 / SSIM_GAMMA)
         stack = np.empty(3 * n, dt)
-        pk.ssim_moments(xs, arr["ssim_gt"], stack)
         filt = np.empty_like(stack)
-        eleven = arr["k"].shape[0] == 11   # the SSIM window: its unrolled kernels (the same sums, bit for bit)
-        (pk.window_filter_11 if eleven else pk.window_filter)(stack, arr["k"], H, W, filt)
+        if arr["k"].shape[0] == 11:   # the SSIM window: its unrolled kernels (the same sums, bit for bit)
+            pk.ssim_window_11(xs, arr["ssim_gt"], arr["k"], H, W, filt)
+        else:
+            pk.ssim_moments(xs, arr["ssim_gt"], stack)
+            pk.window_filter(stack, arr["k"], H, W, filt)
+        eleven = arr["k"].shape[0] == 11
         inv_den_s = dt.type(1.0 / float(_divisor(ms, n, cfg.normalize)))
         l_ssim = pk.ssim_map_grads(filt, arr["mu_y"], arr["mu_y2"], arr["sigma_y2"], plane(ms), inv_den_s, stack)
         (pk.window_filter_adjoint_11 if eleven else pk.window_filter_adjoint)(stack, arr["k"], H, W, filt)
