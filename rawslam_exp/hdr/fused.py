@@ -418,12 +418,12 @@ def _kernel_pass(render: Tensor, a, b, opacity: Tensor | None, target: Photometr
             torch.from_numpy(xs).pow_(1.0 / SSIM_GAMMA)
         stack = np.empty(3 * n, dt)
         filt = np.empty_like(stack)
-        if arr["k"].shape[0] == 11:   # the SSIM window: its unrolled kernels (the same sums, bit for bit)
+        eleven = arr["k"].shape[0] == 11   # the SSIM window: its unrolled kernels (the same sums, bit for bit)
+        if eleven:                          # the moments formed as the rows are read
             pk.ssim_window_11(xs, arr["ssim_gt"], arr["k"], H, W, filt)
         else:
             pk.ssim_moments(xs, arr["ssim_gt"], stack)
             pk.window_filter(stack, arr["k"], H, W, filt)
-        eleven = arr["k"].shape[0] == 11
         inv_den_s = dt.type(1.0 / float(_divisor(ms, n, cfg.normalize)))
         l_ssim = pk.ssim_map_grads(filt, arr["mu_y"], arr["mu_y2"], arr["sigma_y2"], plane(ms), inv_den_s, stack)
         (pk.window_filter_adjoint_11 if eleven else pk.window_filter_adjoint)(stack, arr["k"], H, W, filt)
