@@ -36,6 +36,43 @@ def test_repeats_below_one_is_an_error(capsys):
     assert "--repeats must be at least 1" in capsys.readouterr().err
 
 
+def test_command_line_overrides_reach_every_methods_configuration():
+    from rawslam_exp.bench.slam import run_overrides
+    from rawslam_exp.compose import compose
+
+    knobs = ("loss.clamp_render=true", "loss.normalize=kept_pixels", "scene.requantize=false")
+    for method in ("ours_hdr", "vanilla_hdr"):
+        cfg = compose(run_overrides(method, "default", scene="synthetic/standard", frames=60, extra=knobs))
+        assert cfg.method == method
+        assert cfg.loss.clamp_render is True and cfg.loss.normalize == "kept_pixels"
+        assert cfg.scene.requantize is False and cfg.scene.max_frames == 60
+        assert compose(run_overrides(method, "default", scene="synthetic/standard", frames=60)).loss.clamp_render \
+            is False
+
+
+def test_main_passes_the_overrides_to_each_run_and_records_them(monkeypatch, tmp_path):
+    from rawslam_exp.bench import slam
+
+    seen = []
+
+    def fake_measure(method, size, *, scene, frames, profile, extra):
+        seen.append((method, extra))
+        return {"method": method, "size": size, "width": 1, "height": 1, "n_frames": 1, "fps": 1.0,
+                "tracking_ms_per_frame": 0.0, "mapping_ms_per_frame": 0.0, "ate_rmse_cm": None}
+
+    monkeypatch.setattr(slam, "measure", fake_measure)
+    out = tmp_path / "b.json"
+    assert main(["--sizes", "default", "--json", str(out), "loss.clamp_render=true"]) == 0
+    assert seen == [("ours_hdr", ("loss.clamp_render=true",)), ("vanilla_hdr", ("loss.clamp_render=true",))]
+    assert json.loads(out.read_text())["overrides"] == ["loss.clamp_render=true"]
+
+
+def test_an_override_without_a_value_is_an_error(capsys):
+    with pytest.raises(SystemExit):
+        main(["--sizes", "default", "clamp_render"])
+    assert "overrides must be key=value" in capsys.readouterr().err
+
+
 @pytest.mark.slow
 def test_smoke_bench_with_two_rounds_writes_the_summary(tmp_path):
     out = tmp_path / "bench.json"

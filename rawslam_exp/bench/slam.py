@@ -14,6 +14,10 @@ On a shared VM a single run's FPS moved by up to 2.5× within minutes (0.76–1.
 host's drift reaches both within a frame of each other; each round is one interleaved pair, and ``--repeats``
 still alternates which method starts.
 
+Trailing ``key=value`` arguments are Hydra overrides applied to every method's run after ``method=`` and
+``scene=`` (e.g. the round base's fidelity knobs, to time this engine on the computation an older commit ran);
+they are recorded in the JSON.
+
 ``--profile``: also the per-phase table (``engine.render.profile``): for tracking and mapping iterations
 separately, ms per iteration in rasterizer forward, loss forward, rasterizer backward, the rest of the
 backward, optimiser step and bookkeeping (the phase's wall time minus those), iterations per frame and the
@@ -67,16 +71,23 @@ def phase_table(prof, res, n_frames: int) -> dict:
     return out
 
 
-def _prepared(method: str, size: str, *, scene: str, frames: int | None, seed: int = 0):
+def run_overrides(method: str, size: str, *, scene: str, frames: int | None, extra: tuple[str, ...] = ()) -> list[str]:
+    """The Hydra overrides of one method's run: method, scene, the size preset, the frame cap, then ``extra``
+    (the command line's own, so they win over the preset)."""
+    overrides = [f"method={method}", f"scene={scene}", *SIZES[size]]
+    if frames:
+        overrides.append(f"scene.max_frames={frames}")
+    return [*overrides, *extra]
+
+
+def _prepared(method: str, size: str, *, scene: str, frames: int | None, seed: int = 0,
+              extra: tuple[str, ...] = ()):
     """A method's configured scene (decoded outside the clock), warm kernels and a fresh backbone."""
     from backbones import make_backbone
     from rawslam_exp.compose import compose
     from rawslam_exp.runner import open_configured_scene, scene_info, set_threads, warm_up_kernels
 
-    overrides = [f"method={method}", f"scene={scene}", *SIZES[size]]
-    if frames:
-        overrides.append(f"scene.max_frames={frames}")
-    cfg = compose(overrides)
+    cfg = compose(run_overrides(method, size, scene=scene, frames=frames, extra=extra))
     set_threads(cfg)
     sc = open_configured_scene(cfg)
     if hasattr(sc, "preload"):
@@ -104,14 +115,14 @@ def _case(method: str, scene: str, size: str, sc, backbone, wall: float, early, 
 
 
 def measure(method: str, size: str, *, scene: str, frames: int | None, seed: int = 0,
-            profile: bool = False) -> dict:
+            profile: bool = False, extra: tuple[str, ...] = ()) -> dict:
     """One method's run on its own."""
     from contextlib import nullcontext
 
     from rawslam_exp.engine.render.profile import profiling
     from rawslam_exp.runner import run_frames
 
-    cfg, sc, backbone = _prepared(method, size, scene=scene, frames=frames, seed=seed)
+    cfg, sc, backbone = _prepared(method, size, scene=scene, frames=frames, seed=seed, extra=extra)
     with profiling() if profile else nullcontext() as prof:
         t0 = time.perf_counter()
         early = run_frames(cfg, sc, backbone, progress=True, label=f"{method}/{size}")
@@ -120,7 +131,7 @@ def measure(method: str, size: str, *, scene: str, frames: int | None, seed: int
 
 
 def measure_interleaved(methods: list[str], size: str, *, scene: str, frames: int | None, seed: int = 0,
-                        profile: bool = False) -> list[dict]:
+                        profile: bool = False, extra: tuple[str, ...] = ()) -> list[dict]:
     """The methods' runs in lockstep, one frame each in turn: frame i of every method before frame i + 1 of any,
     the order alternating per frame (A B, B A, …). Each method's FPS is still its own tracking + mapping time,
     but a host that speeds up or slows down (this VM: 1.5× within 40 minutes) now affects both methods within
@@ -136,7 +147,7 @@ def measure_interleaved(methods: list[str], size: str, *, scene: str, frames: in
     from rawslam_exp.console import progress_bar
     from rawslam_exp.engine.render.profile import PhaseProfile, profiling
 
-    runs = {m: _prepared(m, size, scene=scene, frames=frames, seed=seed) for m in methods}
+    runs = {m: _prepared(m, size, scene=scene, frames=frames, seed=seed, extra=extra) for m in methods}
     profs = {m: PhaseProfile() if profile else None for m in methods}
     wall = dict.fromkeys(methods, 0.0)
     early: dict[str, str | None] = dict.fromkeys(methods)
@@ -217,7 +228,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--interleave", action="store_true",
                     help="run the methods in lockstep, one frame each in turn (order alternating per frame), so a "
                          "host whose speed drifts affects both alike; each round is one interleaved pair")
+    ap.add_argument("overrides", nargs="*", metavar="key=value",
+                    help="Hydra overrides for every method's run (e.g. loss.clamp_render=true)")
     args = ap.parse_args(argv)
+    bad = [o for o in args.overrides if "=" not in o]
+    if bad:
+        ap.error(f"overrides must be key=value, got {bad}")
+    extra = tuple(args.overrides)
     if args.repeats < 1:
         ap.error(f"--repeats must be at least 1, got {args.repeats}")
     methods = args.methods.split(",")
@@ -227,9 +244,9 @@ def main(argv: list[str] | None = None) -> int:
         for rnd in range(args.repeats):
             if args.interleave:
                 run = measure_interleaved(abba_order(methods, rnd), size, scene=args.scene, frames=frames,
-                                          profile=args.profile)
+                                          profile=args.profile, extra=extra)
             else:
-                run = [measure(m, size, scene=args.scene, frames=frames, profile=args.profile)
+                run = [measure(m, size, scene=args.scene, frames=frames, profile=args.profile, extra=extra)
                        for m in abba_order(methods, rnd)]
             cases.extend({**case, "repeat": rnd, "interleaved": args.interleave} for case in run)
     table = Table(title=f"SLAM throughput ({torch.get_num_threads()} threads)")
@@ -243,6 +260,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.profile:
         print_profile(cases)
     summary = summarise(cases)
+    if extra:
+        console.print(f"overrides for every run: {' '.join(extra)}")
     for size, row in summary.items():
         fps = ", ".join(f"{m} {v['median_fps']:.2f}" for m, v in row["methods"].items())
         console.print(f"{size}: median FPS over {args.repeats} round(s): {fps}")
@@ -252,7 +271,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         with open(args.json, "w") as fh:
             json.dump({"threads": torch.get_num_threads(), **threads_info(), "repeats": args.repeats,
-                       "interleaved": args.interleave,
+                       "interleaved": args.interleave, "overrides": list(extra),
                        "summary": summary, "cases": cases}, fh, indent=2)
     return 0
 
