@@ -46,6 +46,12 @@ if [ "$chunk" = all ]; then  # each chunk skips its finished seeds and exports, 
   done
   exit 0
 fi
+# refused before anything starts (the import, the periodic exporter)
+case "$chunk" in
+  standard|ldr:*|hdr:*|preset:*|gt_mapping|stressors|basin|export) ;;
+  *) echo "study_v2.sh: unknown chunk '$chunk' (standard, ldr:<preset>, hdr:<preset>, preset:<preset>, gt_mapping, stressors, basin, all, export)" >&2
+     exit 2 ;;
+esac
 # the committed export back into mlflow.db first (idempotent): on a new machine resume then skips what it holds,
 # and the export below never drops a committed row
 if [ -f "$OUT" ]; then "$PY" -m rawslam_exp.report import --runs "$OUT" --tracking-uri sqlite:///mlflow.db; fi
@@ -55,7 +61,14 @@ export_now() { "$PY" -m rawslam_exp.report export --experiment $EXPERIMENT --tra
 # session that ends mid-chunk has every finished run in the file (the write is atomic: report/export.py)
 EVERY=${STUDY_EXPORT_EVERY:-900}
 if [ "$chunk" != export ] && [ "$EVERY" -gt 0 ]; then
-  ( while sleep "$EVERY"; do export_now > /dev/null 2>&1 || echo "study_v2.sh: periodic export failed" >&2; done ) &
+  # the nap runs in the background and is waited for, so the TERM of the exit trap ends it too: a foreground
+  # sleep would outlive its killed loop and hold the caller's stdout/stderr open until it woke
+  ( trap 'kill "$nap" 2>/dev/null; exit 0' TERM
+    while :; do
+      sleep "$EVERY" & nap=$!
+      wait "$nap"
+      export_now > /dev/null 2>&1 || echo "study_v2.sh: periodic export failed" >&2
+    done ) &
   exporter=$!
   trap 'kill "$exporter" 2>/dev/null || true' EXIT
 fi
@@ -73,8 +86,6 @@ case "$chunk" in
   basin) "$PY" -m rawslam_exp.diagnose basin synthetic/high_contrast --grid full --trials 10 --jobs 2 \
            --experiment $EXPERIMENT --uri sqlite:///mlflow.db --out "$WORK/basin" "$@" ;;  # 10 trials: one success is 10 %
   export) ;;
-  *) echo "study_v2.sh: unknown chunk '$chunk' (standard, ldr:<preset>, hdr:<preset>, preset:<preset>, gt_mapping, stressors, basin, all, export)" >&2
-     exit 2 ;;
 esac
 export_now
 echo "exported to $OUT: commit it; tables: python -m rawslam_exp.report synthetic_study --runs $OUT"

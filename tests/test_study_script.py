@@ -50,3 +50,12 @@ def test_the_periodic_export_can_be_turned_off_and_an_unknown_chunk_is_refused(t
                          env={**os.environ, "PY": str(tmp_path / "python"), "STUDY_DIR": str(tmp_path / "w2"),
                               "STUDY_OUT": str(tmp_path / "none.csv")})
     assert bad.returncode == 2 and "unknown chunk 'no_such_chunk'" in bad.stderr
+
+
+def test_a_chunk_returns_when_it_ends_even_with_the_exporter_asleep(tmp_path):
+    # the periodic exporter is mid-nap (900 s) when the chunk ends: its exit trap must end the nap too, or the
+    # sleeping child keeps the caller's pipes open and the caller waits out the nap
+    env = {**os.environ, "PY": str(_fake_python(tmp_path, 1.0)), "STUDY_DIR": str(tmp_path / "work"),
+           "STUDY_OUT": str(tmp_path / "out.csv"), "STUDY_EXPORT_EVERY": "900"}
+    proc = subprocess.run(["bash", str(SCRIPT), "stressors"], env=env, capture_output=True, text=True, timeout=30)
+    assert proc.returncode == 0, proc.stderr
