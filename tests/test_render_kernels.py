@@ -27,6 +27,33 @@ def test_kernel_exp_is_accurate_in_its_own_dtype(dtype, tol):
     assert float(_exp_many(np.array([-60.0], dtype), cst)[0]) == pytest.approx(np.exp(-30.0), rel=tol)  # clamp
 
 
+@njit(cache=False, fastmath=kn.FM, error_model="numpy")
+def _floor_ceil_many(x, cst):
+    lo = np.empty(x.shape[0], np.int64)
+    hi = np.empty(x.shape[0], np.int64)
+    for i in range(x.shape[0]):
+        lo[i] = kn._floor_int(x[i], cst)
+        hi[i] = kn._ceil_int(x[i], cst)
+    return lo, hi
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_floor_and_ceil_without_libm_are_math_floor_and_ceil(dtype):
+    """The compositing loops' call-free floor / ceil give math.floor / math.ceil for |x| ≤ 2^30 (integers, halves,
+    values just off an integer, ±0, tiny values), and the clamped bound beyond it."""
+    cst = kn.make_consts(1 / 255, dtype)
+    rng = np.random.default_rng(0)
+    ints = np.arange(-300, 301, dtype=np.float64)
+    x = np.concatenate([rng.uniform(-500, 500, 20000), ints, ints + 0.5, ints - 0.5,
+                        np.nextafter(ints.astype(dtype), dtype(np.inf)), np.nextafter(ints.astype(dtype), dtype(-np.inf)),
+                        [0.0, -0.0, 1e-30, -1e-30, 2.0 ** 29 + 0.5, -(2.0 ** 29) - 0.5, 2.0 ** 30, -(2.0 ** 30)]]).astype(dtype)
+    lo, hi = _floor_ceil_many(x, cst)
+    assert lo.tolist() == [int(np.floor(v)) for v in x]
+    assert hi.tolist() == [int(np.ceil(v)) for v in x]
+    lo, hi = _floor_ceil_many(np.array([1e12, -1e12], dtype), cst)      # beyond the bound: clamped to ±2^30
+    assert lo.tolist() == [2 ** 30, -(2 ** 30)] and hi.tolist() == [2 ** 30, -(2 ** 30)]
+
+
 # ---------------------------------------------------------------------------------------------------------
 # warm-up: no compilation afterwards
 

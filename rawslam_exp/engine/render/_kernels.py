@@ -38,8 +38,8 @@ FM = {"nsz", "arcp", "contract", "afn", "reassoc"}
 # indices into the constants array `cst`
 C_HALF, C_EPS2D, C_NEAR, C_THREE, C_RCLAMP, C_ONE, C_TWO, C_AMAX, C_TSTOP, C_THR, C_ZERO, C_TILE, \
     C_TILEM1, C_MARGIN_REL, C_MARGIN_ABS, C_EXPMIN, C_LOG2E, C_LN2, C_E3, C_E4, C_E5, C_E6, C_E7, C_E8, \
-    C_LN2LO = range(25)
-N_CONST = 25
+    C_LN2LO, C_ILIM = range(26)
+N_CONST = 26
 
 
 def make_consts(alpha_threshold: float, dtype) -> np.ndarray:
@@ -55,6 +55,7 @@ def make_consts(alpha_threshold: float, dtype) -> np.ndarray:
     c[C_LOG2E], c[C_LN2], c[C_LN2LO] = 1.0 / math.log(2.0), 0.693359375, math.log(2.0) - 0.693359375
     for k, idx in zip(range(3, 9), (C_E3, C_E4, C_E5, C_E6, C_E7, C_E8)):
         c[idx] = 1.0 / math.factorial(k)                # Taylor coefficients of exp in the data dtype
+    c[C_ILIM] = 2.0 ** 30                               # |x| bound of _floor_int / _ceil_int (int32, exact)
     return c
 
 
@@ -118,6 +119,27 @@ def _exp(x, lo, cst):
     p = cst[C_ONE] + r * p
     p = cst[C_ONE] + r * p
     return p * _pow2_i32(k, x)
+
+
+@njit(inline="always", fastmath=FM, error_model="numpy")
+def _floor_int(x, cst):
+    """floor(x) as an integer, for x clamped to ±2^30 (callers clamp the result into a tile, so the clamp
+    changes nothing). ``math.floor`` on a float32 is a call to libm's ``floorf``; in the compositing loops a
+    call makes every vector register caller-saved, so the loop constants were spilled and reloaded around the
+    four calls of each (tile, Gaussian) pair. Truncation, then one step down where it rounded up: exact."""
+    lim = cst[C_ILIM]
+    x = min(max(x, -lim), lim)
+    k = _to_i32(x)
+    return k - 1 if _i32_to_float(k, x) > x else k
+
+
+@njit(inline="always", fastmath=FM, error_model="numpy")
+def _ceil_int(x, cst):
+    """ceil(x) as an integer, for x clamped to ±2^30 (as :func:`_floor_int`)."""
+    lim = cst[C_ILIM]
+    x = min(max(x, -lim), lim)
+    k = _to_i32(x)
+    return k + 1 if _i32_to_float(k, x) < x else k
 
 
 @njit(parallel=True, cache=True, error_model="numpy")
@@ -211,10 +233,11 @@ def _project_one(i, ch, means, quats, scales, w2c, cam, cst, p2d, rect, visible,
         p2d[i, 3] = -B / det
         p2d[i, 4] = A / det
         p2d[i, 5] = pz
-        rect[i, 0] = min(max(math.floor((u - r) / cst[C_TILE]), 0), tw)
-        rect[i, 1] = min(max(math.floor((u + r + cst[C_TILEM1]) / cst[C_TILE]), 0), tw)
-        rect[i, 2] = min(max(math.floor((v - r) / cst[C_TILE]), 0), th)
-        rect[i, 3] = min(max(math.floor((v + r + cst[C_TILEM1]) / cst[C_TILE]), 0), th)
+        # _floor_int, not math.floor (a libm call per use): the results are clamped to the tile grid
+        rect[i, 0] = min(max(_floor_int((u - r) / cst[C_TILE], cst), 0), tw)
+        rect[i, 1] = min(max(_floor_int((u + r + cst[C_TILEM1]) / cst[C_TILE], cst), 0), tw)
+        rect[i, 2] = min(max(_floor_int((v - r) / cst[C_TILE], cst), 0), th)
+        rect[i, 3] = min(max(_floor_int((v + r + cst[C_TILEM1]) / cst[C_TILE], cst), 0), th)
 
 
 @njit(cache=True, error_model="numpy")
@@ -315,7 +338,7 @@ def ellipse_extent(p2d, opac, visible, cst, ext):
 
 
 @njit(inline="always", fastmath=FM, error_model="numpy")
-def _span_box(mx, my, hx, hy, x0, x1, y0, y1):
+def _span_box(mx, my, hx, hy, x0, x1, y0, y1, cst):
     """Bounding box of the alpha ≥ threshold ellipse within the tile: rows [ya, yb], columns [xa, xb]
     (empty when ya > yb or xa > xb).
 
@@ -324,10 +347,10 @@ def _span_box(mx, my, hx, hy, x0, x1, y0, y1):
     past xb are masked, and the exact per-pixel alpha test does the rest. One box per (tile, Gaussian)
     instead of a span per row: the per-row square root and divisions cost more than they save.
     """
-    ya = max(int(math.floor(my - hy)), y0)
-    yb = min(int(math.ceil(my + hy)), y1 - 1)
-    xa = max(int(math.floor(mx - hx)), x0)
-    xb = min(int(math.ceil(mx + hx)), x1 - 1)
+    ya = max(_floor_int(my - hy, cst), y0)
+    yb = min(_ceil_int(my + hy, cst), y1 - 1)
+    xa = max(_floor_int(mx - hx, cst), x0)
+    xb = min(_ceil_int(mx + hx, cst), x1 - 1)
     if xb < xa:
         return 1, 0, 1, 0
     return ya, yb, xa, xb
@@ -339,6 +362,7 @@ def _span_box(mx, my, hx, hy, x0, x1, y0, y1):
 SROW = TILE_PIX + 8
 _U = np.uint64(SROW)
 _U2, _U3, _U4, _U5, _U6 = (np.uint64(k * SROW) for k in range(2, 7))
+_M255 = np.uint64(TILE_PIX - 1)
 
 
 @njit(parallel=True, cache=True, fastmath=FM, error_model="numpy")
@@ -358,9 +382,9 @@ def raster_fwd(p2d, ext, opac, colors, tile_offsets, tile_gids, width, height, c
         y0 = tyi * TILE
         x1 = min(x0 + TILE, width)
         y1 = min(y0 + TILE, height)
-        # all per-pixel state in one flat array, rows of 256: T, C0, C1, C2, D, (unused), n_contrib.
-        # A pixel that has stopped keeps its T with the sign flipped (T > 0 is "still compositing"), so
-        # the done flag costs no store of its own.
+        # all per-pixel state in one flat array, rows of SROW: T, C0, C1, C2, D, per-lane stop counts (8),
+        # n_contrib. A pixel that has stopped keeps its T with the sign flipped (T > 0 is "still
+        # compositing"), so the done flag costs no store of its own.
         st = np.zeros(7 * SROW, p2d.dtype)
         ndone = zero
         for i in range(SROW):
@@ -378,21 +402,23 @@ def raster_fwd(p2d, ext, opac, colors, tile_offsets, tile_gids, width, height, c
             mx, my = p2d[g, 0], p2d[g, 1]
             a, b, c, z = p2d[g, 2], p2d[g, 3], p2d[g, 4], p2d[g, 5]
             c0, c1, c2 = colors[g, 0], colors[g, 1], colors[g, 2]
-            ya, yb, xa, xb = _span_box(mx, my, ext[g, 0], ext[g, 1], x0, x1, y0, y1)
+            ya, yb, xa, xb = _span_box(mx, my, ext[g, 0], ext[g, 1], x0, x1, y0, y1, cst)
             nwin = (xb - xa + 8) >> 3
-            cnt = zero
             for py in range(ya, yb + 1):
                 dy = my - coords[py]
                 cyy = c * dy * dy
                 for ch in range(nwin):
                     xs = xa + ch * 8
-                    base = np.uint64((py - y0) * TILE + (xs - x0))
+                    # the mask is a no-op (base < 256) that tells LLVM so: then the state rows cannot overlap
+                    # the stop counts in row 5 and the lane loop still vectorises
+                    base = np.uint64((py - y0) * TILE + (xs - x0)) & _M255
                     # dx as a float induction variable: no array loads in the lane loop besides the
                     # state, so LLVM can prove the lanes independent and vectorise them
                     dx = mx - coords[xs] + one
                     lim = xb - xs
                     for l in range(8):
-                        i = base + np.uint64(l)
+                        li = np.uint64(l)
+                        i = base + li
                         dx -= one
                         inwin = l <= lim                    # lane pixel x <= xb
                         power = nhalf * (a * dx * dx + cyy) - b * dx * dy
@@ -413,9 +439,13 @@ def raster_fwd(p2d, ext, opac, colors, tile_offsets, tile_gids, width, height, c
                         # which is slow on AMD cores; the contributor count likewise as an add
                         st[i] = T * ((one - al) if add else (-one if stop else one))
                         st[i + _U6] = ncv + ((kf - ncv) if add else zero)   # exact: small integers
-                        cnt += one if stop else zero
-            ndone += cnt
-            if ndone >= TILE_PIX:
+                        # stops counted per lane and summed once per pair: a sum across the lanes in every
+                        # window was a serial chain of horizontal adds through the whole pair
+                        st[_U5 + li] += one if stop else zero
+            stopped = zero
+            for l in range(8):
+                stopped += st[_U5 + np.uint64(l)]      # exact: small integers
+            if ndone + stopped >= TILE_PIX:
                 break
         for py in range(y0, y1):
             for px in range(x0, x1):
@@ -436,7 +466,6 @@ def raster_fwd(p2d, ext, opac, colors, tile_offsets, tile_gids, width, height, c
 ACC = 7 * SROW
 N_ACC = 10
 _UA = np.uint64(ACC)
-_M255 = np.uint64(TILE_PIX - 1)
 _A1, _A2, _A3, _A4, _A5, _A6, _A7, _A8, _A9 = (np.uint64(ACC + 8 * k) for k in range(1, 10))
 
 
@@ -494,10 +523,23 @@ def _raster_bwd_tile(t, p2d, ext, opac, colors, tile_offsets, tile_gids, width, 
         mx, my = p2d[g, 0], p2d[g, 1]
         a, b, c, z = p2d[g, 2], p2d[g, 3], p2d[g, 4], p2d[g, 5]
         c0, c1, c2 = colors[g, 0], colors[g, 1], colors[g, 2]
-        ya, yb, xa, xb = _span_box(mx, my, ext[g, 0], ext[g, 1], x0, x1, y0, y1)
+        ya, yb, xa, xb = _span_box(mx, my, ext[g, 0], ext[g, 1], x0, x1, y0, y1, cst)
         nwin = (xb - xa + 8) >> 3
-        for j in range(8 * N_ACC):
-            st[ACC + j] = zero
+        if full:
+            for j in range(8 * N_ACC):
+                st[ACC + j] = zero
+        else:
+            # only the six accumulators the pose variant uses (80 scalar stores per pair were ~1/20 of its
+            # time); the full variant keeps the flat loop, as another code shape there lets LLVM reorder the
+            # fast-math lane sums below differently (float32 results 1 ulp apart)
+            for l in range(8):
+                li = np.uint64(l)
+                st[_UA + li] = zero
+                st[_A1 + li] = zero
+                st[_A2 + li] = zero
+                st[_A3 + li] = zero
+                st[_A4 + li] = zero
+                st[_A9 + li] = zero
         for py in range(ya, yb + 1):
             dy = my - coords[py]
             cyy = c * dy * dy
