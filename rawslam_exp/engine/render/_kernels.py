@@ -219,7 +219,9 @@ def _project_one(i, ch, means, quats, scales, w2c, cam, cst, p2d, rect, visible,
             return
         m = cst[C_HALF] * (A + C)
         v1 = m + math.sqrt(max(m * m - det, cst[C_RCLAMP]))
-        p2d[i, 6] = math.ceil(cst[C_THREE] * math.sqrt(v1))
+        r3 = cst[C_THREE] * math.sqrt(v1)
+        # _ceil_int, not math.ceil (a libm call), within its bound; math.ceil beyond it and for NaN
+        p2d[i, 6] = _ceil_int(r3, cst) if r3 < cst[C_ILIM] else math.ceil(r3)
         r = p2d[i, 6]
         u = fx * px * rz + cx
         v = fy * py * rz + cy
