@@ -123,7 +123,8 @@ def test_pose_only_backward_matches_full_and_reference(w, h, n, seed, thr):
 @pytest.mark.parametrize("n", [0, 37, 900])
 def test_pose_only_projection_backward_folds_reduction_and_sum(dtype, n):
     """project_bwd_pose sums the pairs per Gaussian exactly as reduce_pairs does (bit for bit, columns 5-8
-    zero), forms the same per-Gaussian pose rows as project_bwd, and its float64 chunk sums add up to the
+    zero), forms the same per-Gaussian pose rows as project_bwd (its scalar form against project_bwd's small
+    matrices, bit for bit), and its float64 chunk sums add up to the
     float64 sum of those rows that the backward used to take in torch."""
     import torch
 

@@ -818,6 +818,145 @@ def _project_bwd_chunk(ch, n_chunks, means, quats, scales, w2c, R, cam, visible,
         g_quats[i, 3] = (dz - qz * dot) / qn
 
 
+@njit(inline="always", error_model="numpy")
+def _project_bwd_pose_one(i, means, quats, scales, w2c, cam, cst, g2d, g_pose):
+    """The pose rows of _project_bwd_chunk (``full`` false) for one visible Gaussian, with every matrix entry a
+    scalar: each is the expression the matrix helpers form, in their order (``_mm``: Σ_k A[r,k]·B[k,c] left to
+    right; the zero entries of J multiplied as there), so the rows are bit for bit the same. In small scratch
+    arrays the same arithmetic ran about twice as long (loads and stores LLVM could not remove)."""
+    fx, fy = cam[0], cam[1]
+    lxp, lxn, lyp, lyn = cam[4], cam[5], cam[6], cam[7]
+    one, two, zero, half = cst[C_ONE], cst[C_TWO], cst[C_ZERO], cst[C_HALF]
+    R00, R01, R02 = w2c[0, 0], w2c[0, 1], w2c[0, 2]
+    R10, R11, R12 = w2c[1, 0], w2c[1, 1], w2c[1, 2]
+    R20, R21, R22 = w2c[2, 0], w2c[2, 1], w2c[2, 2]
+    m0, m1, m2 = means[i, 0], means[i, 1], means[i, 2]
+    px = R00 * m0 + R01 * m1 + R02 * m2 + w2c[0, 3]
+    py = R10 * m0 + R11 * m1 + R12 * m2 + w2c[1, 3]
+    pz = R20 * m0 + R21 * m1 + R22 * m2 + w2c[2, 3]
+    qw, qx, qy, qz = quats[i, 0], quats[i, 1], quats[i, 2], quats[i, 3]
+    qn = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+    qw, qx, qy, qz = qw / qn, qx / qn, qy / qn, qz / qn
+    s0, s1, s2 = scales[i, 0], scales[i, 1], scales[i, 2]
+    # M = Rq S
+    M00 = (one - two * (qy * qy + qz * qz)) * s0
+    M01 = (two * (qx * qy - qw * qz)) * s1
+    M02 = (two * (qx * qz + qw * qy)) * s2
+    M10 = (two * (qx * qy + qw * qz)) * s0
+    M11 = (one - two * (qx * qx + qz * qz)) * s1
+    M12 = (two * (qy * qz - qw * qx)) * s2
+    M20 = (two * (qx * qz - qw * qy)) * s0
+    M21 = (two * (qy * qz + qw * qx)) * s1
+    M22 = (one - two * (qx * qx + qy * qy)) * s2
+    # Σ = M Mᵀ (symmetric bit for bit: the same products in the same order)
+    S00 = M00 * M00 + M01 * M01 + M02 * M02
+    S01 = M00 * M10 + M01 * M11 + M02 * M12
+    S02 = M00 * M20 + M01 * M21 + M02 * M22
+    S11 = M10 * M10 + M11 * M11 + M12 * M12
+    S12 = M10 * M20 + M11 * M21 + M12 * M22
+    S22 = M20 * M20 + M21 * M21 + M22 * M22
+    # RS = R Σ
+    RS00 = R00 * S00 + R01 * S01 + R02 * S02
+    RS01 = R00 * S01 + R01 * S11 + R02 * S12
+    RS02 = R00 * S02 + R01 * S12 + R02 * S22
+    RS10 = R10 * S00 + R11 * S01 + R12 * S02
+    RS11 = R10 * S01 + R11 * S11 + R12 * S12
+    RS12 = R10 * S02 + R11 * S12 + R12 * S22
+    RS20 = R20 * S00 + R21 * S01 + R22 * S02
+    RS21 = R20 * S01 + R21 * S11 + R22 * S12
+    RS22 = R20 * S02 + R21 * S12 + R22 * S22
+    # Σ_c = RS Rᵀ
+    C00 = RS00 * R00 + RS01 * R01 + RS02 * R02
+    C01 = RS00 * R10 + RS01 * R11 + RS02 * R12
+    C02 = RS00 * R20 + RS01 * R21 + RS02 * R22
+    C10 = RS10 * R00 + RS11 * R01 + RS12 * R02
+    C11 = RS10 * R10 + RS11 * R11 + RS12 * R12
+    C12 = RS10 * R20 + RS11 * R21 + RS12 * R22
+    C20 = RS20 * R00 + RS21 * R01 + RS22 * R02
+    C21 = RS20 * R10 + RS21 * R11 + RS22 * R12
+    C22 = RS20 * R20 + RS21 * R21 + RS22 * R22
+    rz = one / pz
+    rz2 = rz * rz
+    xr, yr = px * rz, py * rz
+    x_in = (xr >= -lxn) and (xr <= lxp)
+    y_in = (yr >= -lyn) and (yr <= lyp)
+    tx = pz * min(max(xr, -lxn), lxp)
+    ty = pz * min(max(yr, -lyn), lyp)
+    J00, J01, J02 = fx * rz, zero, -fx * tx * rz2
+    J10, J11, J12 = zero, fy * rz, -fy * ty * rz2
+    # JS = J Σ_c
+    JS00 = J00 * C00 + J01 * C10 + J02 * C20
+    JS01 = J00 * C01 + J01 * C11 + J02 * C21
+    JS02 = J00 * C02 + J01 * C12 + J02 * C22
+    JS10 = J10 * C00 + J11 * C10 + J12 * C20
+    JS11 = J10 * C01 + J11 * C11 + J12 * C21
+    JS12 = J10 * C02 + J11 * C12 + J12 * C22
+    A = JS00 * J00 + JS01 * J01 + JS02 * J02 + cst[C_EPS2D]
+    B = JS00 * J10 + JS01 * J11 + JS02 * J12
+    C = JS10 * J10 + JS11 * J11 + JS12 * J12 + cst[C_EPS2D]
+    det = A * C - B * B
+    pa, pb, pc = C / det, -B / det, A / det
+    ga, gb, gc = g2d[i, 2], g2d[i, 3] * half, g2d[i, 4]
+    t00 = pa * ga + pb * gb
+    t01 = pa * gb + pb * gc
+    t10 = pb * ga + pc * gb
+    t11 = pb * gb + pc * gc
+    G00 = -(t00 * pa + t01 * pb)
+    G01 = -(t00 * pb + t01 * pc)
+    G10 = -(t10 * pa + t11 * pb)
+    G11 = -(t10 * pb + t11 * pc)
+    # G2J = G2 J
+    H00 = G00 * J00 + G01 * J10
+    H01 = G00 * J01 + G01 * J11
+    H02 = G00 * J02 + G01 * J12
+    H10 = G10 * J00 + G11 * J10
+    H11 = G10 * J01 + G11 * J11
+    H12 = G10 * J02 + G11 * J12
+    # dL/dΣ_c = Jᵀ G2J
+    K00 = J00 * H00 + J10 * H10
+    K01 = J00 * H01 + J10 * H11
+    K02 = J00 * H02 + J10 * H12
+    K10 = J01 * H00 + J11 * H10
+    K11 = J01 * H01 + J11 * H11
+    K12 = J01 * H02 + J11 * H12
+    K20 = J02 * H00 + J12 * H10
+    K21 = J02 * H01 + J12 * H11
+    K22 = J02 * H02 + J12 * H12
+    # dL/dJ = G2J Σ_c: the entries used below
+    gJ00 = H00 * C00 + H01 * C10 + H02 * C20
+    gJ02 = H00 * C02 + H01 * C12 + H02 * C22
+    gJ11 = H10 * C01 + H11 * C11 + H12 * C21
+    gJ12 = H10 * C02 + H11 * C12 + H12 * C22
+    gx = g2d[i, 0] * fx * rz
+    gy = g2d[i, 1] * fy * rz
+    gz = -(g2d[i, 0] * fx * px + g2d[i, 1] * fy * py) * rz2 + g2d[i, 9]
+    gz += two * (-fx * rz2 * gJ00 - fy * rz2 * gJ11 + two * fx * tx * rz2 * rz * gJ02
+                 + two * fy * ty * rz2 * rz * gJ12)
+    gtx = -two * fx * rz2 * gJ02
+    gty = -two * fy * rz2 * gJ12
+    if x_in:
+        gx += gtx
+    else:
+        gz += gtx * (tx * rz)
+    if y_in:
+        gy += gty
+    else:
+        gz += gty * (ty * rz)
+    # dL/dR = 2 gΣc R Σ: gR = K RS
+    g_pose[i, 0] = two * (K00 * RS00 + K01 * RS10 + K02 * RS20) + gx * m0
+    g_pose[i, 1] = two * (K00 * RS01 + K01 * RS11 + K02 * RS21) + gx * m1
+    g_pose[i, 2] = two * (K00 * RS02 + K01 * RS12 + K02 * RS22) + gx * m2
+    g_pose[i, 3] = two * (K10 * RS00 + K11 * RS10 + K12 * RS20) + gy * m0
+    g_pose[i, 4] = two * (K10 * RS01 + K11 * RS11 + K12 * RS21) + gy * m1
+    g_pose[i, 5] = two * (K10 * RS02 + K11 * RS12 + K12 * RS22) + gy * m2
+    g_pose[i, 6] = two * (K20 * RS00 + K21 * RS10 + K22 * RS20) + gz * m0
+    g_pose[i, 7] = two * (K20 * RS01 + K21 * RS11 + K22 * RS21) + gz * m1
+    g_pose[i, 8] = two * (K20 * RS02 + K21 * RS12 + K22 * RS22) + gz * m2
+    g_pose[i, 9] = gx
+    g_pose[i, 10] = gy
+    g_pose[i, 11] = gz
+
+
 N_POSE_CHUNKS = 64
 
 
@@ -868,18 +1007,15 @@ def project_bwd_pose(means, quats, scales, w2c, cam, visible, cst, pair_grads, g
     Gaussians sums its pairs' u, v, a, b, c and z columns into g2d (as reduce_pairs does, in the same order;
     columns 5–8 are zeroed), then forms the per-Gaussian pose rows as project_bwd does (the means, quats and
     scales gradients are skipped) and their float64 chunk sums. One pass instead of a reduction kernel, the
-    projection backward and an (N, 12) sum."""
+    projection backward and an (N, 12) sum. The pose rows by :func:`_project_bwd_pose_one` (scalars)."""
     n = means.shape[0]
-    R = np.empty((3, 3), means.dtype)
-    for r in range(3):
-        for c in range(3):
-            R[r, c] = w2c[r, c]
     n_chunks = pose_chunks(n)
-    none = np.empty((0, 3), means.dtype)
-    none4 = np.empty((0, 4), means.dtype)
+    zero = cst[C_ZERO]
     for ch in prange(n_chunks):
         for g in range(ch * n // n_chunks, (ch + 1) * n // n_chunks):
             _reduce_pair_rows(g, pair_grads, g_offsets, g_pairs, g2d, False)
-        _project_bwd_chunk(ch, n_chunks, means, quats, scales, w2c, R, cam, visible, cst, g2d,
-                           none, none4, none, g_pose, False)
+            for k in range(12):
+                g_pose[g, k] = zero
+            if visible[g]:
+                _project_bwd_pose_one(g, means, quats, scales, w2c, cam, cst, g2d, g_pose)
         _sum_pose_rows(ch, n_chunks, g_pose, pose_sums)
