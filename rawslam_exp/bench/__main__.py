@@ -10,6 +10,7 @@ import os
 import sys
 
 BENCHMARKS = {
+    "kernels": "rawslam_exp.bench.kernels",
     "raster": "rawslam_exp.bench.raster",
     "slam": "rawslam_exp.bench.slam",
     "sweep": "rawslam_exp.bench.sweep",
