@@ -46,7 +46,8 @@ def test_compare_finds_equal_versions_equal_and_a_changed_kernel_changed(tmp_pat
     cases = bk.load_cases(tmp_path / "states", kn, other)
     diff = bk.compare(kn, other, cases, rounds=1, calls=1)
     assert not diff["raster_fwd"]["bit_exact"] and not diff["render"]["bit_exact"]   # the render composites too
-    assert all(diff[k]["bit_exact"] for k in ("project_fwd", "raster_bwd_pose", "raster_bwd", "project_bwd_pose"))
+    assert all(diff[k]["bit_exact"] for k in ("project_fwd", "raster_bwd_pose", "raster_bwd", "project_bwd_pose",
+                                              "project_bwd"))
 
 
 def test_unknown_revision_is_a_clear_error(tmp_path):

@@ -12,9 +12,10 @@ it); its kernels must take the working tree's arguments. A child process first r
 versions, so that all their signatures are in numba's cache: kernels compiled in the process that runs them and
 kernels loaded from the cache round differently (``runner.prepare_kernel_cache``), and every run loads them.
 
-Reported for ``project_fwd``, ``raster_fwd``, ``raster_bwd_pose``, ``raster_bwd``, ``project_bwd_pose`` and the
-whole tracking render (``fast.forward_arrays`` + the pose-only ``fast.backward_arrays`` with the kernel module
-switched): each version's median ms, the median and quartiles of the per-case new/old ratios, and whether every
+Reported for ``project_fwd``, ``raster_fwd``, ``raster_bwd_pose``, ``raster_bwd``, ``project_bwd_pose``,
+``project_bwd`` (mapping's, from the full backward's reduced rows) and the whole tracking render
+(``fast.forward_arrays`` + the pose-only ``fast.backward_arrays`` with the kernel module switched): each version's
+median ms, the median and quartiles of the per-case new/old ratios, and whether every
 output equalled the other version's bit for bit. The image gradients of the backward cases are fixed random
 normals (the kernels' cost does not depend on their values).
 """
@@ -35,7 +36,7 @@ from rawslam_exp.console import console
 
 REPO = Path(__file__).resolve().parents[2]
 KERNELS_PATH = "rawslam_exp/engine/render/_kernels.py"
-KERNELS = ("project_fwd", "raster_fwd", "raster_bwd_pose", "raster_bwd", "project_bwd_pose", "render")
+KERNELS = ("project_fwd", "raster_fwd", "raster_bwd_pose", "raster_bwd", "project_bwd_pose", "project_bwd", "render")
 
 
 def old_kernels_file(rev: str, cache: Path) -> Path:
@@ -109,7 +110,12 @@ def load_cases(states: Path, new, old) -> list[dict]:
         pairs = np.empty((st.tile_gids.shape[0], 10), m.dtype)
         new.raster_bwd_pose(st.p2d, st.ext, st.o, st.c, st.tile_offsets, st.tile_gids, width, height, cst_new,
                             st.coords, st.bg, st.T, st.nc, *grads, pairs)
-        cases.append({"file": f.name, "args": args, "st": st, "grads": grads, "pairs": pairs,
+        full_pairs = np.empty_like(pairs)
+        new.raster_bwd(st.p2d, st.ext, st.o, st.c, st.tile_offsets, st.tile_gids, width, height, cst_new,
+                       st.coords, st.bg, st.T, st.nc, *grads, full_pairs)
+        g2d = np.empty((m.shape[0], 10), m.dtype)
+        new.reduce_pairs(full_pairs, st.g_offsets, st.g_pairs, g2d)
+        cases.append({"file": f.name, "args": args, "st": st, "grads": grads, "pairs": pairs, "g2d": g2d,
                       "cst": {new: cst_new, old: cst_old}, "W": width, "H": height})
     return cases
 
@@ -147,6 +153,11 @@ def run_kernel(mod, name: str, case: dict) -> list[np.ndarray]:
         mod.project_bwd_pose(st.m, st.q, st.s, st.w, st.cam, st.visible, cst, case["pairs"], st.g_offsets,
                              st.g_pairs, g2d, rows, sums)
         return [g2d, rows, sums]
+    if name == "project_bwd":
+        outs = [np.empty((n, 3), dt), np.empty((n, 4), dt), np.empty((n, 3), dt), np.empty((n, 12), dt),
+                np.empty((mod.pose_chunks(n), 12), np.float64)]
+        mod.project_bwd(st.m, st.q, st.s, st.w, st.cam, st.visible, cst, case["g2d"], *outs)
+        return outs
     kernels = fast.kn
     fast.kn = mod
     try:

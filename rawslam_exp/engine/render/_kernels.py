@@ -676,6 +676,58 @@ def _mTm(A, B, out):
 
 
 @njit(inline="always", error_model="numpy")
+def _cov2d_grad(A, B, C, g_a, g_b, g_c, half):
+    """dL/dΣ2 (2×2: G00, G01, G10, G11) from the conic's gradients (g_a, g_b, g_c) for Σ2 = [[A, B], [B, C]]:
+    the conic P = Σ2⁻¹, dL/dΣ2 = −P Gp P with Gp the symmetric gradient of P (b sits twice in P)."""
+    det = A * C - B * B
+    pa, pb, pc = C / det, -B / det, A / det
+    ga, gb, gc = g_a, g_b * half, g_c
+    t00 = pa * ga + pb * gb
+    t01 = pa * gb + pb * gc
+    t10 = pb * ga + pc * gb
+    t11 = pb * gb + pc * gc
+    return -(t00 * pa + t01 * pb), -(t00 * pb + t01 * pc), -(t10 * pa + t11 * pb), -(t10 * pb + t11 * pc)
+
+
+@njit(inline="always", error_model="numpy")
+def _clamped_point(px, py, pz, cam, one):
+    """1/z, 1/z², persp_proj's clamped tx, ty (x/z and y/z held to the frustum's limits, times z) and whether
+    x/z, y/z lie within them: what the projection backward's chain rule takes."""
+    lxp, lxn, lyp, lyn = cam[4], cam[5], cam[6], cam[7]
+    rz = one / pz
+    rz2 = rz * rz
+    xr, yr = px * rz, py * rz
+    x_in = (xr >= -lxn) and (xr <= lxp)
+    y_in = (yr >= -lyn) and (yr <= lyp)
+    tx = pz * min(max(xr, -lxn), lxp)
+    ty = pz * min(max(yr, -lyn), lyp)
+    return rz, rz2, tx, ty, x_in, y_in
+
+
+@njit(inline="always", error_model="numpy")
+def _camera_point_grad(gu, gv, gd, gJ00, gJ11, gJ02, gJ12, fx, fy, px, py, tx, ty, rz, rz2, x_in, y_in, two):
+    """dL/d(camera-frame mean) from the pixel-position and depth gradients (gu, gv, gd) and the used entries of
+    dL/dJ: the projection's and the Jacobian's chain rule, with persp_proj's clamp (tx, ty; x_in, y_in: not
+    clamped). Shared by project_bwd and project_bwd_pose."""
+    gx = gu * fx * rz
+    gy = gv * fy * rz
+    gz = -(gu * fx * px + gv * fy * py) * rz2 + gd
+    gz += two * (-fx * rz2 * gJ00 - fy * rz2 * gJ11 + two * fx * tx * rz2 * rz * gJ02
+                 + two * fy * ty * rz2 * rz * gJ12)
+    gtx = -two * fx * rz2 * gJ02
+    gty = -two * fy * rz2 * gJ12
+    if x_in:
+        gx += gtx
+    else:
+        gz += gtx * (tx * rz)
+    if y_in:
+        gy += gty
+    else:
+        gz += gty * (ty * rz)
+    return gx, gy, gz
+
+
+@njit(inline="always", error_model="numpy")
 def _project_bwd_chunk(ch, n_chunks, means, quats, scales, w2c, R, cam, visible, cst, g2d,
                        g_means, g_quats, g_scales, g_pose, full):
     """project_bwd for Gaussians [ch·n/n_chunks, (ch+1)·n/n_chunks). ``full`` (constant at each call site):
@@ -683,7 +735,6 @@ def _project_bwd_chunk(ch, n_chunks, means, quats, scales, w2c, R, cam, visible,
     n = means.shape[0]
     dt = means.dtype
     fx, fy = cam[0], cam[1]
-    lxp, lxn, lyp, lyn = cam[4], cam[5], cam[6], cam[7]
     one, two, zero, half = cst[C_ONE], cst[C_TWO], cst[C_ZERO], cst[C_HALF]
     # scratch matrices once per chunk, not per Gaussian
     Rq = np.empty((3, 3), dt)
@@ -737,13 +788,7 @@ def _project_bwd_chunk(ch, n_chunks, means, quats, scales, w2c, R, cam, visible,
         _mmT(M, M, Sig)
         _mm(R, Sig, RS)                              # R Σ
         _mmT(RS, R, Sc)                              # Σ_c = R Σ Rᵀ
-        rz = one / pz
-        rz2 = rz * rz
-        xr, yr = px * rz, py * rz
-        x_in = (xr >= -lxn) and (xr <= lxp)
-        y_in = (yr >= -lyn) and (yr <= lyp)
-        tx = pz * min(max(xr, -lxn), lxp)
-        ty = pz * min(max(yr, -lyn), lyp)
+        rz, rz2, tx, ty, x_in, y_in = _clamped_point(px, py, pz, cam, one)
         J[0, 0] = fx * rz
         J[0, 2] = -fx * tx * rz2
         J[1, 1] = fy * rz
@@ -752,36 +797,12 @@ def _project_bwd_chunk(ch, n_chunks, means, quats, scales, w2c, R, cam, visible,
         A = JS[0, 0] * J[0, 0] + JS[0, 1] * J[0, 1] + JS[0, 2] * J[0, 2] + cst[C_EPS2D]
         B = JS[0, 0] * J[1, 0] + JS[0, 1] * J[1, 1] + JS[0, 2] * J[1, 2]
         C = JS[1, 0] * J[1, 0] + JS[1, 1] * J[1, 1] + JS[1, 2] * J[1, 2] + cst[C_EPS2D]
-        det = A * C - B * B
-        # conic P = Σ2⁻¹; dL/dΣ2 = −P Gp P with Gp the symmetric gradient of P (b sits twice in P)
-        pa, pb, pc = C / det, -B / det, A / det
-        ga, gb, gc = g2d[i, 2], g2d[i, 3] * half, g2d[i, 4]
-        t00 = pa * ga + pb * gb
-        t01 = pa * gb + pb * gc
-        t10 = pb * ga + pc * gb
-        t11 = pb * gb + pc * gc
-        G2[0, 0] = -(t00 * pa + t01 * pb)
-        G2[0, 1] = -(t00 * pb + t01 * pc)
-        G2[1, 0] = -(t10 * pa + t11 * pb)
-        G2[1, 1] = -(t10 * pb + t11 * pc)
+        G2[0, 0], G2[0, 1], G2[1, 0], G2[1, 1] = _cov2d_grad(A, B, C, g2d[i, 2], g2d[i, 3], g2d[i, 4], half)
         _mm(G2, J, G2J)
         _mTm(J, G2J, gSc)                            # dL/dΣ_c = Jᵀ G2 J
         _mm(G2J, Sc, gJ)                             # dL/dJ = 2 G2 J Σ_c
-        gx = g2d[i, 0] * fx * rz
-        gy = g2d[i, 1] * fy * rz
-        gz = -(g2d[i, 0] * fx * px + g2d[i, 1] * fy * py) * rz2 + g2d[i, 9]
-        gz += two * (-fx * rz2 * gJ[0, 0] - fy * rz2 * gJ[1, 1] + two * fx * tx * rz2 * rz * gJ[0, 2]
-                     + two * fy * ty * rz2 * rz * gJ[1, 2])
-        gtx = -two * fx * rz2 * gJ[0, 2]
-        gty = -two * fy * rz2 * gJ[1, 2]
-        if x_in:
-            gx += gtx
-        else:
-            gz += gtx * (tx * rz)
-        if y_in:
-            gy += gty
-        else:
-            gz += gty * (ty * rz)
+        gx, gy, gz = _camera_point_grad(g2d[i, 0], g2d[i, 1], g2d[i, 9], gJ[0, 0], gJ[1, 1], gJ[0, 2], gJ[1, 2],
+                                        fx, fy, px, py, tx, ty, rz, rz2, x_in, y_in, two)
         if full:
             for k in range(3):                       # p_c = R m + t
                 g_means[i, k] = R[0, k] * gx + R[1, k] * gy + R[2, k] * gz
@@ -825,7 +846,6 @@ def _project_bwd_pose_one(i, means, quats, scales, w2c, cam, cst, g2d, g_pose):
     right; the zero entries of J multiplied as there), so the rows are bit for bit the same. In small scratch
     arrays the same arithmetic ran about twice as long (loads and stores LLVM could not remove)."""
     fx, fy = cam[0], cam[1]
-    lxp, lxn, lyp, lyn = cam[4], cam[5], cam[6], cam[7]
     one, two, zero, half = cst[C_ONE], cst[C_TWO], cst[C_ZERO], cst[C_HALF]
     R00, R01, R02 = w2c[0, 0], w2c[0, 1], w2c[0, 2]
     R10, R11, R12 = w2c[1, 0], w2c[1, 1], w2c[1, 2]
@@ -875,13 +895,7 @@ def _project_bwd_pose_one(i, means, quats, scales, w2c, cam, cst, g2d, g_pose):
     C20 = RS20 * R00 + RS21 * R01 + RS22 * R02
     C21 = RS20 * R10 + RS21 * R11 + RS22 * R12
     C22 = RS20 * R20 + RS21 * R21 + RS22 * R22
-    rz = one / pz
-    rz2 = rz * rz
-    xr, yr = px * rz, py * rz
-    x_in = (xr >= -lxn) and (xr <= lxp)
-    y_in = (yr >= -lyn) and (yr <= lyp)
-    tx = pz * min(max(xr, -lxn), lxp)
-    ty = pz * min(max(yr, -lyn), lyp)
+    rz, rz2, tx, ty, x_in, y_in = _clamped_point(px, py, pz, cam, one)
     J00, J01, J02 = fx * rz, zero, -fx * tx * rz2
     J10, J11, J12 = zero, fy * rz, -fy * ty * rz2
     # JS = J Σ_c
@@ -894,17 +908,7 @@ def _project_bwd_pose_one(i, means, quats, scales, w2c, cam, cst, g2d, g_pose):
     A = JS00 * J00 + JS01 * J01 + JS02 * J02 + cst[C_EPS2D]
     B = JS00 * J10 + JS01 * J11 + JS02 * J12
     C = JS10 * J10 + JS11 * J11 + JS12 * J12 + cst[C_EPS2D]
-    det = A * C - B * B
-    pa, pb, pc = C / det, -B / det, A / det
-    ga, gb, gc = g2d[i, 2], g2d[i, 3] * half, g2d[i, 4]
-    t00 = pa * ga + pb * gb
-    t01 = pa * gb + pb * gc
-    t10 = pb * ga + pc * gb
-    t11 = pb * gb + pc * gc
-    G00 = -(t00 * pa + t01 * pb)
-    G01 = -(t00 * pb + t01 * pc)
-    G10 = -(t10 * pa + t11 * pb)
-    G11 = -(t10 * pb + t11 * pc)
+    G00, G01, G10, G11 = _cov2d_grad(A, B, C, g2d[i, 2], g2d[i, 3], g2d[i, 4], half)
     # G2J = G2 J
     H00 = G00 * J00 + G01 * J10
     H01 = G00 * J01 + G01 * J11
@@ -927,21 +931,8 @@ def _project_bwd_pose_one(i, means, quats, scales, w2c, cam, cst, g2d, g_pose):
     gJ02 = H00 * C02 + H01 * C12 + H02 * C22
     gJ11 = H10 * C01 + H11 * C11 + H12 * C21
     gJ12 = H10 * C02 + H11 * C12 + H12 * C22
-    gx = g2d[i, 0] * fx * rz
-    gy = g2d[i, 1] * fy * rz
-    gz = -(g2d[i, 0] * fx * px + g2d[i, 1] * fy * py) * rz2 + g2d[i, 9]
-    gz += two * (-fx * rz2 * gJ00 - fy * rz2 * gJ11 + two * fx * tx * rz2 * rz * gJ02
-                 + two * fy * ty * rz2 * rz * gJ12)
-    gtx = -two * fx * rz2 * gJ02
-    gty = -two * fy * rz2 * gJ12
-    if x_in:
-        gx += gtx
-    else:
-        gz += gtx * (tx * rz)
-    if y_in:
-        gy += gty
-    else:
-        gz += gty * (ty * rz)
+    gx, gy, gz = _camera_point_grad(g2d[i, 0], g2d[i, 1], g2d[i, 9], gJ00, gJ11, gJ02, gJ12,
+                                    fx, fy, px, py, tx, ty, rz, rz2, x_in, y_in, two)
     # dL/dR = 2 gΣc R Σ: gR = K RS
     g_pose[i, 0] = two * (K00 * RS00 + K01 * RS10 + K02 * RS20) + gx * m0
     g_pose[i, 1] = two * (K00 * RS01 + K01 * RS11 + K02 * RS21) + gx * m1
