@@ -16,8 +16,8 @@ Reported for ``project_fwd``, ``raster_fwd``, ``raster_bwd_pose``, ``raster_bwd`
 ``project_bwd`` (mapping's, from the full backward's reduced rows) and the whole tracking render
 (``fast.forward_arrays`` + the pose-only ``fast.backward_arrays`` with the kernel module switched): each version's
 median ms, the median and quartiles of the per-case new/old ratios, and whether every
-output equalled the other version's bit for bit. The image gradients of the backward cases are fixed random
-normals (the kernels' cost does not depend on their values).
+output equalled the other version's bit for bit (the exit status is 1 when any output differs). The image
+gradients of the backward cases are fixed random normals (the kernels' cost does not depend on their values).
 """
 from __future__ import annotations
 

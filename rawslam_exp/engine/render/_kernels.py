@@ -142,6 +142,22 @@ def _ceil_int(x, cst):
     return k + 1 if _i32_to_float(k, x) < x else k
 
 
+@njit(inline="always", error_model="numpy")
+def _unit_quat(quats, i):
+    """Gaussian i's quaternion norm and the normalised (w, x, y, z): the quaternions are stored unnormalised."""
+    qw, qx, qy, qz = quats[i, 0], quats[i, 1], quats[i, 2], quats[i, 3]
+    qn = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+    return qn, qw / qn, qx / qn, qy / qn, qz / qn
+
+
+@njit(inline="always", error_model="numpy")
+def _quat_rotation(qw, qx, qy, qz, one, two):
+    """The rotation matrix of a unit quaternion, row-major (r00, r01, …, r22)."""
+    return (one - two * (qy * qy + qz * qz), two * (qx * qy - qw * qz), two * (qx * qz + qw * qy),
+            two * (qx * qy + qw * qz), one - two * (qx * qx + qz * qz), two * (qy * qz - qw * qx),
+            two * (qx * qz - qw * qy), two * (qy * qz + qw * qx), one - two * (qx * qx + qy * qy))
+
+
 @njit(parallel=True, cache=True, error_model="numpy")
 def project_fwd(means, quats, scales, opac, w2c, cam, width, height, cst, p2d, rect, visible, ext):
     """quat_scale_to_covar + world_to_cam + persp_proj + conic/radius + visibility + tile rectangle, and
@@ -180,19 +196,10 @@ def _project_one(i, ch, means, quats, scales, w2c, cam, cst, p2d, rect, visible,
         pz = w2c[2, 0] * means[i, 0] + w2c[2, 1] * means[i, 1] + w2c[2, 2] * means[i, 2] + w2c[2, 3]
         if not (pz > cst[C_NEAR]):
             return
-        qw, qx, qy, qz = quats[i, 0], quats[i, 1], quats[i, 2], quats[i, 3]
-        qn = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-        qw, qx, qy, qz = qw / qn, qx / qn, qy / qn, qz / qn
+        _, qw, qx, qy, qz = _unit_quat(quats, i)
         Rq = scratch[ch, 0]
-        Rq[0, 0] = one - two * (qy * qy + qz * qz)
-        Rq[0, 1] = two * (qx * qy - qw * qz)
-        Rq[0, 2] = two * (qx * qz + qw * qy)
-        Rq[1, 0] = two * (qx * qy + qw * qz)
-        Rq[1, 1] = one - two * (qx * qx + qz * qz)
-        Rq[1, 2] = two * (qy * qz - qw * qx)
-        Rq[2, 0] = two * (qx * qz - qw * qy)
-        Rq[2, 1] = two * (qy * qz + qw * qx)
-        Rq[2, 2] = one - two * (qx * qx + qy * qy)
+        Rq[0, 0], Rq[0, 1], Rq[0, 2], Rq[1, 0], Rq[1, 1], Rq[1, 2], Rq[2, 0], Rq[2, 1], Rq[2, 2] = \
+            _quat_rotation(qw, qx, qy, qz, one, two)
         # M = R_wc Rq S  (camera-frame factor of Σ_c = M Mᵀ)
         Mc = scratch[ch, 1]
         for r in range(3):
@@ -531,8 +538,8 @@ def _raster_bwd_tile(t, p2d, ext, opac, colors, tile_offsets, tile_gids, width, 
             for j in range(8 * N_ACC):
                 st[ACC + j] = zero
         else:
-            # only the six accumulators the pose variant uses (80 scalar stores per pair were ~1/20 of its
-            # time); the full variant keeps the flat loop, as another code shape there lets LLVM reorder the
+            # only the six accumulators the pose variant uses (the flat loop is 80 scalar stores per pair:
+            # numba runs no SLP vectoriser); the full variant keeps the flat loop, as another code shape there lets LLVM reorder the
             # fast-math lane sums below differently (float32 results 1 ulp apart)
             for l in range(8):
                 li = np.uint64(l)
@@ -770,18 +777,9 @@ def _project_bwd_chunk(ch, n_chunks, means, quats, scales, w2c, R, cam, visible,
         px = R[0, 0] * m0 + R[0, 1] * m1 + R[0, 2] * m2 + w2c[0, 3]
         py = R[1, 0] * m0 + R[1, 1] * m1 + R[1, 2] * m2 + w2c[1, 3]
         pz = R[2, 0] * m0 + R[2, 1] * m1 + R[2, 2] * m2 + w2c[2, 3]
-        qw, qx, qy, qz = quats[i, 0], quats[i, 1], quats[i, 2], quats[i, 3]
-        qn = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-        qw, qx, qy, qz = qw / qn, qx / qn, qy / qn, qz / qn
-        Rq[0, 0] = one - two * (qy * qy + qz * qz)
-        Rq[0, 1] = two * (qx * qy - qw * qz)
-        Rq[0, 2] = two * (qx * qz + qw * qy)
-        Rq[1, 0] = two * (qx * qy + qw * qz)
-        Rq[1, 1] = one - two * (qx * qx + qz * qz)
-        Rq[1, 2] = two * (qy * qz - qw * qx)
-        Rq[2, 0] = two * (qx * qz - qw * qy)
-        Rq[2, 1] = two * (qy * qz + qw * qx)
-        Rq[2, 2] = one - two * (qx * qx + qy * qy)
+        qn, qw, qx, qy, qz = _unit_quat(quats, i)
+        Rq[0, 0], Rq[0, 1], Rq[0, 2], Rq[1, 0], Rq[1, 1], Rq[1, 2], Rq[2, 0], Rq[2, 1], Rq[2, 2] = \
+            _quat_rotation(qw, qx, qy, qz, one, two)
         for r in range(3):
             for c in range(3):
                 M[r, c] = Rq[r, c] * scales[i, c]     # M = Rq S, Σ = M Mᵀ
@@ -844,7 +842,8 @@ def _project_bwd_pose_one(i, means, quats, scales, w2c, cam, cst, g2d, g_pose):
     """The pose rows of _project_bwd_chunk (``full`` false) for one visible Gaussian, with every matrix entry a
     scalar: each is the expression the matrix helpers form, in their order (``_mm``: Σ_k A[r,k]·B[k,c] left to
     right; the zero entries of J multiplied as there), so the rows are bit for bit the same. In small scratch
-    arrays the same arithmetic ran about twice as long (loads and stores LLVM could not remove)."""
+    arrays the same arithmetic ran about 1.4× as long (``bench kernels``: 0.71; loads and stores LLVM could
+    not remove)."""
     fx, fy = cam[0], cam[1]
     one, two, zero, half = cst[C_ONE], cst[C_TWO], cst[C_ZERO], cst[C_HALF]
     R00, R01, R02 = w2c[0, 0], w2c[0, 1], w2c[0, 2]
@@ -854,20 +853,13 @@ def _project_bwd_pose_one(i, means, quats, scales, w2c, cam, cst, g2d, g_pose):
     px = R00 * m0 + R01 * m1 + R02 * m2 + w2c[0, 3]
     py = R10 * m0 + R11 * m1 + R12 * m2 + w2c[1, 3]
     pz = R20 * m0 + R21 * m1 + R22 * m2 + w2c[2, 3]
-    qw, qx, qy, qz = quats[i, 0], quats[i, 1], quats[i, 2], quats[i, 3]
-    qn = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-    qw, qx, qy, qz = qw / qn, qx / qn, qy / qn, qz / qn
+    _, qw, qx, qy, qz = _unit_quat(quats, i)
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = _quat_rotation(qw, qx, qy, qz, one, two)
     s0, s1, s2 = scales[i, 0], scales[i, 1], scales[i, 2]
     # M = Rq S
-    M00 = (one - two * (qy * qy + qz * qz)) * s0
-    M01 = (two * (qx * qy - qw * qz)) * s1
-    M02 = (two * (qx * qz + qw * qy)) * s2
-    M10 = (two * (qx * qy + qw * qz)) * s0
-    M11 = (one - two * (qx * qx + qz * qz)) * s1
-    M12 = (two * (qy * qz - qw * qx)) * s2
-    M20 = (two * (qx * qz - qw * qy)) * s0
-    M21 = (two * (qy * qz + qw * qx)) * s1
-    M22 = (one - two * (qx * qx + qy * qy)) * s2
+    M00, M01, M02 = r00 * s0, r01 * s1, r02 * s2
+    M10, M11, M12 = r10 * s0, r11 * s1, r12 * s2
+    M20, M21, M22 = r20 * s0, r21 * s1, r22 * s2
     # Σ = M Mᵀ (symmetric bit for bit: the same products in the same order)
     S00 = M00 * M00 + M01 * M01 + M02 * M02
     S01 = M00 * M10 + M01 * M11 + M02 * M12
