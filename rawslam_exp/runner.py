@@ -81,6 +81,60 @@ def _compile_kernels_child(dtypes: tuple[str, ...]) -> None:
     fused.warm_up(dtypes=dtypes)
 
 
+def _compile_forward_and_mapping_child(dtypes: tuple[str, ...], forward_ready) -> None:
+    """One of two compiling children: each dtype's forward (then ``forward_ready[i]`` is set), then the full
+    backward of every dtype."""
+    from rawslam_exp.engine.render import fast
+
+    for dtype, ready in zip(dtypes, forward_ready):
+        fast.warm_up(dtypes=(dtype,), paths=("forward",))
+        ready.set()
+    fast.warm_up(dtypes=dtypes, paths=("mapping",))
+
+
+def _compile_photometric_and_tracking_child(dtypes: tuple[str, ...], forward_ready) -> None:
+    """The other child: the photometric term's kernels, then, once the other child has cached a dtype's
+    forward (which this one then only loads), that dtype's pose-only backward."""
+    from rawslam_exp.engine.render import fast
+    from rawslam_exp.hdr import fused
+
+    fused.warm_up(dtypes=dtypes)
+    for dtype, ready in zip(dtypes, forward_ready):
+        ready.wait()
+        fast.warm_up(dtypes=(dtype,), paths=("tracking",))
+
+
+def _compile_in_children(ctx, dtypes: tuple[str, ...]) -> bool:
+    """Compile every kernel of ``dtypes`` into numba's cache in spawned children; whether all succeeded.
+
+    With two or more cores the work is split between two children that run at once (a cold float32 cache:
+    52 s in one child, about 35 s in two; 2-core VM, 2026-12-24). They never compile the same function at the
+    same time: numba's per-function cache index is read, extended and rewritten by whoever compiles, so two
+    processes adding signatures of one function at once can lose one of them, and a run would then compile that
+    kernel for itself (see :func:`prepare_kernel_cache` for why that matters). So the forward kernels are
+    compiled by the first child only, and the second waits for each dtype's forward before it touches the
+    rasterizer; the two backwards and the photometric kernels are distinct functions."""
+    from rawslam_exp.threads import usable_cores
+
+    if usable_cores() < 2:
+        jobs = [ctx.Process(target=_compile_kernels_child, args=(dtypes,), name="kernel-cache")]
+        forward_ready = []
+    else:
+        forward_ready = [ctx.Event() for _ in dtypes]
+        jobs = [ctx.Process(target=_compile_forward_and_mapping_child, args=(dtypes, forward_ready),
+                            name="kernel-cache-mapping"),
+                ctx.Process(target=_compile_photometric_and_tracking_child, args=(dtypes, forward_ready),
+                            name="kernel-cache-tracking")]
+    for job in jobs:
+        job.start()
+    jobs[0].join()
+    for ready in forward_ready:  # the first child may have died before its forward: the second then compiles it
+        ready.set()
+    for job in jobs[1:]:
+        job.join()
+    return all(job.exitcode == 0 for job in jobs)
+
+
 def prepare_kernel_cache(dtypes=("float32",)) -> bool:
     """Have numba's cache hold every kernel signature of ``dtypes`` (the fast rasterizer's and the photometric
     term's), compiled in a spawned child, so that this process and every seed it starts *load* them.
@@ -99,10 +153,7 @@ def prepare_kernel_cache(dtypes=("float32",)) -> bool:
     ready = set(filter(None, os.environ.get(KERNEL_CACHE_ENV, "").split(",")))
     if set(dtypes) <= ready:
         return True
-    proc = spawn_context().Process(target=_compile_kernels_child, args=(dtypes,), name="kernel-cache")
-    proc.start()
-    proc.join()
-    if proc.exitcode != 0:
+    if not _compile_in_children(spawn_context(), dtypes):
         return False
     os.environ[KERNEL_CACHE_ENV] = ",".join(sorted(ready | set(dtypes)))
     return True

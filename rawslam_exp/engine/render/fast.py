@@ -304,20 +304,32 @@ def _warm_up_scene(dtype: torch.dtype):
     return [t.to(dtype) for t in (means, quats, scales, opac, colors, w2c)], K
 
 
-def warm_up(dtypes=("float32",)) -> None:
+#: what :func:`warm_up` can cover: the forward alone, the full backward (mapping), the pose-only one (tracking)
+WARM_UP_PATHS = ("forward", "mapping", "tracking")
+
+
+def warm_up(dtypes=("float32",), paths=WARM_UP_PATHS) -> None:
     """Compile (or load from numba's cache) every kernel signature a render uses, for each dtype in
-    ``dtypes``: forward, the full backward (mapping) and the pose-only backward (tracking).
+    ``dtypes`` and each of ``paths`` (:data:`WARM_UP_PATHS`): the forward, the full backward (mapping) and the
+    pose-only backward (tracking); each backward path runs its forward first.
 
     The alpha threshold and the image size are data, not part of a signature, so one tiny render per
     path covers every run of that dtype. Called before any timed loop (``runner.warm_up_kernels``, the
-    benchmarks), so FPS figures exclude JIT.
+    benchmarks), so FPS figures exclude JIT. ``paths`` lets ``runner.prepare_kernel_cache`` compile the two
+    backwards in two processes at once.
     """
+    unknown = set(paths) - set(WARM_UP_PATHS)
+    if unknown:
+        raise ValueError(f"warm_up: unknown paths {sorted(unknown)}; choose from {WARM_UP_PATHS}")
     for name in dtypes:
         dtype = {"float32": torch.float32, "float64": torch.float64}[str(name).replace("torch.", "")]
         inputs, K = _warm_up_scene(dtype)
         with torch.no_grad():
             rasterize_fast(*inputs, K, 40, 24, 1 / 255)
-        for pose_only in (False, True):
+        kn.pose_chunks(inputs[0].shape[0])  # the one jitted helper both backwards call: ready with the forward
+        for pose_only, path in ((False, "mapping"), (True, "tracking")):
+            if path not in paths:
+                continue
             leaves = [t.clone().requires_grad_(not pose_only or i == 5) for i, t in enumerate(inputs)]
             bg = torch.zeros(3, dtype=dtype, requires_grad=True)
             color, depth, alpha, _ = rasterize_fast(*leaves, K, 40, 24, 1 / 65535, bg)
