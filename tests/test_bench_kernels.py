@@ -62,3 +62,20 @@ def test_old_kernels_file_is_the_revisions_file(tmp_path):
     want = subprocess.run(["git", "-C", str(bk.REPO), "show", f"HEAD:{bk.KERNELS_PATH}"], check=True,
                           capture_output=True, text=True).stdout
     assert path.parent == tmp_path and path.name.startswith("kernels_") and path.read_text() == want
+
+
+def test_the_kernels_are_timed_with_the_signatures_runs_use(tmp_path):
+    """A writable constants or camera array is another numba signature, compiled on its own: the benchmark would
+    time other code than the runs' (which get them read-only from ``fast._consts`` and ``fast._cam_params``)."""
+    import numba
+    import torch
+
+    from rawslam_exp.bench.raster import make_scene
+    from rawslam_exp.engine.render import fast
+
+    _save_states(tmp_path / "states", n_states=1)
+    case = bk.load_cases(tmp_path / "states", kn, kn)[0]
+    *_, K = make_scene(400, 64, 48, torch.float32, seed=0)
+    run_types = (numba.typeof(fast._consts(1 / 255, np.float32)), numba.typeof(fast._cam_params(K, 64, 48,
+                                                                                                  torch.float32)))
+    assert (numba.typeof(case["cst"][kn]), numba.typeof(case["st"].cam)) == run_types

@@ -91,6 +91,11 @@ def capture_states(out: Path, *, scene: str, frames: int, every: int) -> int:
     return count[1]
 
 
+def _read_only(a: np.ndarray) -> np.ndarray:
+    a.flags.writeable = False
+    return a
+
+
 def load_cases(states: Path, new, old) -> list[dict]:
     """Each saved render as the working tree's forward state plus both versions' constants and fixed image
     gradients."""
@@ -101,8 +106,11 @@ def load_cases(states: Path, new, old) -> list[dict]:
         z = np.load(f)
         m = z["m"]
         width, height, thr = int(z["W"]), int(z["H"]), float(z["thr"])
-        cst_new, cst_old = new.make_consts(thr, m.dtype), old.make_consts(thr, m.dtype)
-        args = (m, z["q"], z["s"], z["o"], z["c"], z["w"], np.zeros(3, m.dtype), z["cam"])
+        # read-only, as fast._consts and fast._cam_params hand them to the kernels in runs: a writable array is
+        # another numba signature, compiled on its own (other code than the runs' would be timed)
+        cst_new, cst_old, cam = _read_only(new.make_consts(thr, m.dtype)), _read_only(old.make_consts(thr, m.dtype)), \
+            _read_only(z["cam"])
+        args = (m, z["q"], z["s"], z["o"], z["c"], z["w"], np.zeros(3, m.dtype), cam)
         *_, st = fast.forward_arrays(*args[:7], args[7], cst_new, width, height)
         rng = np.random.default_rng(0)
         grads = tuple(rng.standard_normal(shape).astype(m.dtype)
