@@ -15,6 +15,17 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 
 
+@pytest.fixture(scope="session", autouse=True)
+def kernels_in_numba_cache():
+    """Every kernel signature of both dtypes in numba's cache before the first test, as a sweep's callback does
+    before its jobs (``runner.prepare_kernel_cache``): tests then compute with the cache-loaded code runs use, and
+    the CLI runs they start inherit ``RAWSLAM_KERNELS_CACHED`` and only load. On a fresh clone this is where the
+    kernels compile, on both cores; tests of the preparation itself set or clear the variable."""
+    from rawslam_exp.runner import prepare_kernel_cache
+
+    prepare_kernel_cache(("float32", "float64"))
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
