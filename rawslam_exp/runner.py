@@ -104,10 +104,10 @@ def _compile_photometric_and_tracking_child(dtypes: tuple[str, ...], forward_rea
         fast.warm_up(dtypes=(dtype,), paths=("tracking",))
 
 
-def _compile_in_children(ctx, dtypes: tuple[str, ...]) -> bool:
+def _compile_in_children(ctx, dtypes: tuple[str, ...], split: bool | None = None) -> bool:
     """Compile every kernel of ``dtypes`` into numba's cache in spawned children; whether all succeeded.
 
-    With two or more cores the work is split between two children that run at once (a cold float32 cache:
+    With ``split`` (None: two or more usable cores) the work is split between two children that run at once (a cold float32 cache:
     52 s in one child, about 35 s in two; 2-core VM, 2026-12-24). They never compile the same function at the
     same time: numba's per-function cache index is read, extended and rewritten by whoever compiles, so two
     processes adding signatures of one function at once can lose one of them, and a run would then compile that
@@ -116,7 +116,9 @@ def _compile_in_children(ctx, dtypes: tuple[str, ...]) -> bool:
     rasterizer; the two backwards and the photometric kernels are distinct functions."""
     from rawslam_exp.threads import usable_cores
 
-    if usable_cores() < 2:
+    if split is None:
+        split = usable_cores() >= 2
+    if not split:
         jobs = [ctx.Process(target=_compile_kernels_child, args=(dtypes,), name="kernel-cache")]
         forward_ready = []
     else:
@@ -135,7 +137,7 @@ def _compile_in_children(ctx, dtypes: tuple[str, ...]) -> bool:
     return all(job.exitcode == 0 for job in jobs)
 
 
-def prepare_kernel_cache(dtypes=("float32",)) -> bool:
+def prepare_kernel_cache(dtypes=("float32",), split: bool | None = None) -> bool:
     """Have numba's cache hold every kernel signature of ``dtypes`` (the fast rasterizer's and the photometric
     term's), compiled in a spawned child, so that this process and every seed it starts *load* them.
 
@@ -146,14 +148,16 @@ def prepare_kernel_cache(dtypes=("float32",)) -> bool:
     cache (a fresh install, the first seed) followed another trajectory than every later run of its config.
     A cache that is already warm costs one short child (imports and loads, a few seconds). Returns whether
     the child succeeded; if it did not (a crash, a script without a ``__main__`` guard), the kernels compile
-    in-process as before. Where numba cannot write its cache, every process compiles for itself, as before."""
+    in-process as before. Where numba cannot write its cache, every process compiles for itself, as before.
+    ``split``: compile in two children at once (:func:`_compile_in_children`; None: where two cores are usable).
+    """
     from rawslam_exp.threads import spawn_context
 
     dtypes = tuple(sorted({str(d).replace("torch.", "") for d in dtypes}))
     ready = set(filter(None, os.environ.get(KERNEL_CACHE_ENV, "").split(",")))
     if set(dtypes) <= ready:
         return True
-    if not _compile_in_children(spawn_context(), dtypes):
+    if not _compile_in_children(spawn_context(), dtypes, split):
         return False
     os.environ[KERNEL_CACHE_ENV] = ",".join(sorted(ready | set(dtypes)))
     return True

@@ -10,6 +10,7 @@ import os
 import sys
 
 BENCHMARKS = {
+    "compile": "rawslam_exp.bench.compile",
     "kernels": "rawslam_exp.bench.kernels",
     "raster": "rawslam_exp.bench.raster",
     "slam": "rawslam_exp.bench.slam",
