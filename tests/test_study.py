@@ -201,8 +201,15 @@ def test_study_cli_errors_on_an_empty_store(tmp_path):
     assert main(["synthetic_study", "--tracking-uri", uri, "--out", str(tmp_path / "out")]) == 2
 
 
+@pytest.mark.slow
 def test_stressor_sweep_and_study_end_to_end_under_smoke(tmp_path):
-    """Two knob sets × two methods of the stressor sweep on one hard preset, a basin run, then the study."""
+    """Two knob sets × two methods of the stressor sweep on one hard preset, a basin run, then the study.
+
+    Slow (55–110 s on 2 cores, the longest test of the default suite was this one): its parts run there on their
+    own, the stressor sweep's composition (``test_stressors.py``), a multirun's table written by the callback
+    (``test_scaleout.py``'s fault sweep), the basin CLI (``test_diagnose.py``) and the study from runs
+    (``test_report_export.py``, ``test_results_files.py``); only the stressor table's plot from real runs is
+    this test's alone."""
     py = lambda *a: subprocess.run([sys.executable, *a], cwd=tmp_path, capture_output=True, text=True,  # noqa: E731
                                    timeout=900)
     sweep = py("-m", "rawslam_exp", "-m", "+sweep=stressors", "debug=smoke", "scene=synthetic/high_contrast",
