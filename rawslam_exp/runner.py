@@ -107,13 +107,14 @@ def _compile_photometric_and_tracking_child(dtypes: tuple[str, ...], forward_rea
 def _compile_in_children(ctx, dtypes: tuple[str, ...], split: bool | None = None) -> bool:
     """Compile every kernel of ``dtypes`` into numba's cache in spawned children; whether all succeeded.
 
-    With ``split`` (None: two or more usable cores) the work is split between two children that run at once (a cold float32 cache:
-    52 s in one child, about 35 s in two; 2-core VM, 2026-12-24). They never compile the same function at the
-    same time: numba's per-function cache index is read, extended and rewritten by whoever compiles, so two
-    processes adding signatures of one function at once can lose one of them, and a run would then compile that
-    kernel for itself (see :func:`prepare_kernel_cache` for why that matters). So the forward kernels are
-    compiled by the first child only, and the second waits for each dtype's forward before it touches the
-    rasterizer; the two backwards and the photometric kernels are distinct functions."""
+    With ``split`` (None: two or more usable cores) the work is split between two children that run at once (a
+    cold float32 cache: 42.4 s in two against 49.2 s in one, both dtypes 74.1 against 97.5 s; ``bench compile``,
+    2-core VM, 2026-12-25). They never compile the same function at the same time: numba's per-function cache
+    index is read, extended and rewritten by whoever compiles, so two processes adding signatures of one function
+    at once can lose one of them, and a run would then compile that kernel for itself (see
+    :func:`prepare_kernel_cache` for why that matters). So the forward kernels are compiled by the first child
+    only, and the second waits for each dtype's forward before it touches the rasterizer; the two backwards and
+    the photometric kernels are distinct functions."""
     from rawslam_exp.threads import usable_cores
 
     if split is None:
@@ -139,15 +140,15 @@ def _compile_in_children(ctx, dtypes: tuple[str, ...], split: bool | None = None
 
 def prepare_kernel_cache(dtypes=("float32",), split: bool | None = None) -> bool:
     """Have numba's cache hold every kernel signature of ``dtypes`` (the fast rasterizer's and the photometric
-    term's), compiled in a spawned child, so that this process and every seed it starts *load* them.
+    term's), compiled in spawned children, so that this process and every seed it starts *load* them.
 
     Why not compile here: numba's freshly JIT-compiled code and the same kernels loaded from its cache round
     the rasterizer backward's float32 sums differently (numba/numba#10617 reports the two optimise
     differently). Measured on 2026-12-23: identical forward renders, pose gradients apart by up to 2.3e-3, and a
     60-frame ``bench slam`` ``ours_hdr`` ATE of 0.391 cm compiled against 0.407 cm loaded. So a run on a cold
     cache (a fresh install, the first seed) followed another trajectory than every later run of its config.
-    A cache that is already warm costs one short child (imports and loads, a few seconds). Returns whether
-    the child succeeded; if it did not (a crash, a script without a ``__main__`` guard), the kernels compile
+    A cache that is already warm costs a few seconds (the children import and load). Returns whether
+    the children succeeded; if not (a crash, a script without a ``__main__`` guard), the kernels compile
     in-process as before. Where numba cannot write its cache, every process compiles for itself, as before.
     ``split``: compile in two children at once (:func:`_compile_in_children`; None: where two cores are usable).
     """
