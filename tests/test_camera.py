@@ -122,3 +122,33 @@ def test_analytic_exp_without_grad_is_the_nodes_value_bit_for_bit(dtype):
         plain = apply_pose_delta(w2c, tau, analytic=True)
         assert folded.grad_fn is None and plain.grad_fn is None
         assert torch.equal(folded, with_node.detach()) and torch.equal(plain, with_node.detach())
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_numpy_conversions_of_the_exponential_equal_torchs_bit_for_bit(dtype):
+    """``_se3_exp_in_dtype`` casts a CPU increment to float64 and the matrix back with NumPy, and
+    ``_skew_f64`` writes out the generator sum: the same bytes as torch's ``.to`` and the ``einsum`` (zeros,
+    signed zeros and tiny angles included), for the matrix and the Jacobian."""
+    import numpy as np
+
+    from rawslam_exp.engine import camera
+
+    def torch_path(tau, jacobian):
+        v = tau.detach().to("cpu", torch.float64).numpy()
+        W = np.einsum("k,kij->ij", v[3:], camera._GEN)
+        assert np.array_equal(W, camera._skew_f64(v[3:]))
+        T, jac = camera._se3_exp_f64(v, jacobian=jacobian)
+        return torch.from_numpy(T.copy()).to(dtype=tau.dtype), jac
+
+    rng = np.random.default_rng(0)
+    for k in range(400):
+        v = rng.normal(size=6) * 10.0 ** rng.uniform(-9, 0.5)
+        v[rng.random(6) < 0.25] = 0.0
+        if k % 5 == 0:
+            v[rng.integers(6)] = -0.0
+        tau = torch.tensor(v, dtype=dtype)
+        for jacobian in (False, True):
+            (a, ja), (b, jb) = camera._se3_exp_in_dtype(tau, jacobian), torch_path(tau, jacobian)
+            assert a.dtype == b.dtype == dtype
+            assert np.array_equal(a.numpy().view(np.uint8), b.numpy().view(np.uint8))
+            assert (ja is None and jb is None) or np.array_equal(ja, jb)

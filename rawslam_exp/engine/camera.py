@@ -109,7 +109,7 @@ def _se3_exp_f64(v: np.ndarray, jacobian: bool) -> tuple[np.ndarray, np.ndarray 
     if not v.any():
         return _EYE4, (_JAC0 if jacobian else None)
     rho, phi = v[:3], v[3:]
-    W = np.einsum("k,kij->ij", phi, _GEN)
+    W = _skew_f64(phi)
     W2 = W @ W
     a, b, c, da, db, dc = _coeffs_and_slopes(float(phi @ phi))
     eye = np.eye(3)
@@ -138,10 +138,29 @@ _JAC0 = _JAC0.reshape(6, 16)
 _EYE4.flags.writeable = _JAC0.flags.writeable = False
 
 
+def _skew_f64(phi: np.ndarray) -> np.ndarray:
+    """``[φ]x`` (3, 3) in float64 NumPy: ``Σ_k φ_k [e_k]x`` (the generators ``_GEN``) written out. Each entry
+    of that sum has one non-zero term, so the entries are the same numbers (a zero's sign aside, which no
+    product with the matrix keeps)."""
+    p0, p1, p2 = float(phi[0]), float(phi[1]), float(phi[2])
+    return np.array([[0.0, -p2, p1], [p2, 0.0, -p0], [-p1, p0, 0.0]])
+
+
+_NUMPY_OF = {torch.float32: np.float32, torch.float64: np.float64}
+
+
 def _se3_exp_in_dtype(tau: torch.Tensor, jacobian: bool) -> tuple[torch.Tensor, np.ndarray | None]:
-    """:func:`_se3_exp_f64` of ``tau``, the matrix cast back to ``tau``'s dtype and device (one rounding)."""
-    T, jac = _se3_exp_f64(tau.detach().to("cpu", torch.float64).numpy(), jacobian=jacobian)
-    return torch.from_numpy(T.copy()).to(device=tau.device, dtype=tau.dtype), jac
+    """:func:`_se3_exp_f64` of ``tau``, the matrix cast back to ``tau``'s dtype and device (one rounding).
+
+    A float32 / float64 CPU ``tau`` is converted by NumPy (both casts exact or round-to-nearest, as torch's
+    ``.to`` does): two fewer torch ops per pose fold, which run once per tracking iteration (issue 14)."""
+    t = tau.detach()
+    np_dtype = _NUMPY_OF.get(t.dtype) if t.device.type == "cpu" else None
+    if np_dtype is None:
+        T, jac = _se3_exp_f64(t.to("cpu", torch.float64).numpy(), jacobian=jacobian)
+        return torch.from_numpy(T.copy()).to(device=tau.device, dtype=tau.dtype), jac
+    T, jac = _se3_exp_f64(t.numpy().astype(np.float64), jacobian=jacobian)
+    return torch.from_numpy(T.astype(np_dtype)), jac
 
 
 class _SE3ExpAnalytic(torch.autograd.Function):
