@@ -408,6 +408,7 @@ class FusedTrackingStep:
                                           acts["colors"], K, width, height, alpha_threshold)
         self.target, self.gt_depth = target, gt_depth
         self.width, self.height = int(width), int(height)
+        self._np_dtype = np.float64 if acts["means"].dtype == torch.float64 else np.float32
 
     @staticmethod
     def applies(impl: str, acts: dict, target: PhotometricTarget, cfg, gt_depth: torch.Tensor) -> bool:
@@ -431,7 +432,8 @@ class FusedTrackingStep:
         g_w2c = self.renderer.backward_w2c(g_color, g_depth, g_alpha)
         t_raster = time.perf_counter() - t0
         g_E = g_w2c.mm(view.w2c.t())                       # mm's backward for its left factor
-        g_tau = torch.from_numpy(jac @ g_E.detach().to(torch.float64).numpy().reshape(16)).to(tau.dtype)
+        # NumPy's casts (exact to float64, round-to-nearest back), as torch's .to: fewer torch ops per iteration
+        g_tau = torch.from_numpy((jac @ g_E.detach().numpy().astype(np.float64).reshape(16)).astype(self._np_dtype))
         for leaf, g in ((view.trans, g_tau[:3]), (view.rot, g_tau[3:]), (view.a, g_a), (view.b, g_b)):
             if leaf.requires_grad:
                 leaf.grad = g.reshape(leaf.shape)

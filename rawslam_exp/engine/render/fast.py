@@ -213,7 +213,7 @@ class FrozenMapRenderer:
         gw = backward_arrays(self.state, np.ascontiguousarray(g_color.reshape(3, h, w)),
                              np.ascontiguousarray(g_depth.reshape(h, w)), np.ascontiguousarray(g_alpha.reshape(h, w)),
                              full=False)[0]
-        return torch.from_numpy(gw).to(self.dtype)
+        return torch.from_numpy(gw.astype(self._dt))    # NumPy's cast: torch's .to rounds the same
 
 
 class RasterizeFast(torch.autograd.Function):
