@@ -1,6 +1,7 @@
 """``engine.optim.adam``: torch's fused Adam where it applies, the same updates as the per-tensor Adam."""
 from __future__ import annotations
 
+import pytest
 import torch
 
 from rawslam_exp.engine.optim import adam
@@ -38,11 +39,11 @@ def test_adam_takes_a_plain_parameter_list():
 
 
 # ------------------------------------------------------------------ GroupedFusedAdam against torch's fused Adam
-def _groups(dtype_of, g):
+def _groups(dtype_of, g, device="cpu"):
     """Parameters and groups like a tracking step (four groups, three learning rates) plus a mapping-like
     group of two float32 tensors, one group with weight decay and one maximising."""
     shapes = [(3,), (3,), (1,), (1,), (50, 3), (50, 4), (7,), (5,)]
-    params = [torch.randn(s, generator=g, dtype=dtype_of(i), requires_grad=True) for i, s in enumerate(shapes)]
+    params = [torch.randn(s, generator=g, dtype=dtype_of(i)).to(device).requires_grad_(True) for i, s in enumerate(shapes)]
     groups = [{"params": [params[0]], "lr": 0.003}, {"params": [params[1]], "lr": 0.001},
               {"params": [params[2]], "lr": 0.01}, {"params": [params[3]], "lr": 0.01},
               {"params": [params[4], params[5]], "lr": 0.001, "eps": 1e-15},
@@ -52,13 +53,13 @@ def _groups(dtype_of, g):
 
 
 def _trajectory(make_opt, steps=60, dtype_of=lambda i: torch.float64 if i % 3 == 0 else torch.float32,
-                surgery_at=None):
+                surgery_at=None, device="cpu"):
     """Params after ``steps`` steps on a quartic loss; param 1 gets no gradient every fifth step, the rates of
     group 0 change halfway (a schedule), and at ``surgery_at`` param 4 is replaced by its first 40 rows with
     its state moved (``GaussianMap.prune_optimizer``)."""
     g = torch.Generator().manual_seed(3)
-    params, groups = _groups(dtype_of, g)
-    targets = [torch.randn(p.shape, generator=g, dtype=p.dtype) for p in params]
+    params, groups = _groups(dtype_of, g, device)
+    targets = [torch.randn(p.shape, generator=g, dtype=p.dtype).to(device) for p in params]
     opt = make_opt(groups)
     for k in range(steps):
         if k == steps // 2:
@@ -94,6 +95,16 @@ def test_grouped_adam_steps_exactly_as_torch_fused_adam():
                         [p for gr in ref_opt.param_groups for p in gr["params"]]):
             for key in ("step", "exp_avg", "exp_avg_sq"):
                 assert torch.equal(opt.state[p][key], ref_opt.state[q][key])
+
+
+@pytest.mark.cuda
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
+def test_grouped_adam_steps_exactly_as_torch_fused_adam_on_cuda():
+    from rawslam_exp.engine.optim import GroupedFusedAdam
+
+    ours, _ = _trajectory(GroupedFusedAdam, surgery_at=25, device="cuda")
+    ref, _ = _trajectory(_torch_fused, surgery_at=25, device="cuda")
+    assert all(a.device.type == "cuda" and torch.equal(a, b) for a, b in zip(ours, ref))
 
 
 def test_grouped_adam_makes_one_kernel_call_per_hyper_parameter_set(monkeypatch):
