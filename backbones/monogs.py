@@ -55,6 +55,10 @@ class MonoGSBackbone(GaussianBackboneBase):
         self.kf_opt: torch.optim.Optimizer | None = None
         self.map_iters = 0
         self.median_depth = 1.0
+        # read once: an OmegaConf attribute lookup costs ~30 µs, and these are read in every mapping iteration
+        self.prune_every = int(self.bb.mapping.prune_every)
+        self.prune_offset = int(self.bb.mapping.prune_offset)
+        self.random_keyframes = int(self.bb.mapping.random_keyframes)
 
     def _exposure_trainable(self) -> bool:
         """MonoGS always optimises the exposure affine a, b (tracking and the keyframe window)."""
@@ -97,7 +101,7 @@ class MonoGSBackbone(GaussianBackboneBase):
     def _prune(self) -> None:
         """Low-opacity and oversized Gaussians, sparing the ones too young to have been trained."""
         acts = self.map.activated()
-        old = (self.map_iters - self.birth) >= int(self.bb.mapping.prune_every)
+        old = (self.map_iters - self.birth) >= self.prune_every
         weak = acts["opacities"].reshape(-1).cpu() < float(self.bb.mapping.prune_opacity)
         big = acts["scales"].max(dim=1).values.cpu() > float(self.bb.mapping.prune_extent) * self._extent()
         drop = (weak & old) | big
@@ -144,7 +148,7 @@ class MonoGSBackbone(GaussianBackboneBase):
             for view in views:
                 if view.index in pose_views:
                     view.fold_increment()
-        if self.map_iters % int(self.bb.mapping.prune_every) == int(self.bb.mapping.prune_offset):
+        if self.map_iters % self.prune_every == self.prune_offset:
             self._prune()
         return stats
 
@@ -177,7 +181,7 @@ class MonoGSBackbone(GaussianBackboneBase):
         for _ in range(iters):
             extra = []
             if older:
-                pick = self.rng.permutation(len(older))[: int(self.bb.mapping.random_keyframes)]
+                pick = self.rng.permutation(len(older))[: self.random_keyframes]
                 extra = [self.views[older[k]] for k in pick]
             self._map_iteration(window_views + extra, pose_views)
         for i in self.window:
