@@ -7,7 +7,7 @@ are unchanged); the update rounds differently in the last float bits.
 
 :class:`GroupedFusedAdam` then calls torch's fused kernel once per set of equal hyper-parameters instead of once
 per parameter group (a MonoGS tracking step has four groups, three learning rates; a mapping step's keyframe
-optimiser up to ~30 groups, three learning rates), without ``Adam.step``'s per-group Python. The kernel updates
+optimiser up to 22 groups, three learning rates), without ``Adam.step``'s per-group Python. The kernel updates
 each tensor from its own gradient, state and step alone, so which call a tensor is in changes no value.
 """
 from __future__ import annotations
