@@ -1,7 +1,19 @@
 """The thread variables and core count that the sweep launcher (``hydra_plugins/rawslam_launcher``) and the job
 (``app.run_job``, seeds side by side) share: one definition, so the two always split the same cores; the
 spawn context every child process of ours starts from; and :func:`thread_env`, which gives a child (a seed, a
-``diagnose basin --jobs`` worker) its share of the threads."""
+``diagnose basin --jobs`` worker) its share of the threads.
+
+The OpenMP wait is libgomp's own default unless the user sets ``OMP_WAIT_POLICY`` or ``GOMP_SPINCOUNT``: an
+idle worker spins for about 300,000 polls (a few ms) before it sleeps, and only 100 when the process has more
+OpenMP threads than usable cores. Until 2026-12-25 the package forced ``OMP_WAIT_POLICY=PASSIVE``, on the belief
+that torch and numba each run their own OpenMP pool, whose spinning workers would take the cores from each
+other. They do not: pip's torch bundles ``torch/lib/libgomp.so.1`` (soname ``libgomp.so.1``), and numba's
+``omppool`` binds its GOMP symbols to whichever copy with that soname is loaded first, so both share one pool
+in either import order (``LD_DEBUG=bindings``; ``tests/test_threads.py`` checks it). With passive waiting,
+every parallel region paid the sleeping worker's wake-up (48–67 µs in a microbenchmark on the 2-core VMs
+here, more when the host is busy), and a SLAM iteration opens about eight (four numba kernels, four torch
+ops). Measured in ``bench slam`` and ``bench raster`` (README, "Benchmarks", 2026-12-25): the spinning wait
+was faster in every alternation, with the same trajectories to the last bit."""
 from __future__ import annotations
 
 import os
@@ -9,6 +21,13 @@ from contextlib import contextmanager
 
 #: the environment variables that fix a process's torch / numba / BLAS threads (read when the libraries start)
 THREAD_VARS = ("RAWSLAM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
+#: the OpenMP wait settings (read by libgomp when it loads); unset means libgomp's default, see above
+OPENMP_WAIT_VARS = ("OMP_WAIT_POLICY", "GOMP_SPINCOUNT")
+
+
+def openmp_wait() -> dict[str, str]:
+    """The OpenMP wait settings of this process's environment, as benchmarks record them ("" for unset)."""
+    return {key.lower(): os.environ.get(key, "") for key in OPENMP_WAIT_VARS}
 
 
 def usable_cores() -> int:
@@ -34,13 +53,14 @@ def spawn_context():
 
 @contextmanager
 def thread_env(threads: int | None):
-    """``THREAD_VARS`` (and a passive OpenMP wait) set to ``threads`` around a child's start; None: unchanged."""
+    """``THREAD_VARS`` set to ``threads`` around a child's start; None: unchanged. The OpenMP wait settings pass
+    through as they are: the plans that call this give their children at most the cores they have, so a
+    spinning worker takes no core another process needs (and a child at one thread has no worker)."""
     if threads is None:
         yield
         return
-    keys = (*THREAD_VARS, "OMP_WAIT_POLICY")
-    saved = {k: os.environ.get(k) for k in keys}
-    os.environ.update({k: str(threads) for k in THREAD_VARS}, OMP_WAIT_POLICY="PASSIVE")
+    saved = {k: os.environ.get(k) for k in THREAD_VARS}
+    os.environ.update({k: str(threads) for k in THREAD_VARS})
     try:
         yield
     finally:

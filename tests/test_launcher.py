@@ -48,7 +48,7 @@ def test_threads_are_the_cores_split_between_the_jobs_that_run_at_once(monkeypat
     eight = _launch(monkeypatch, 8, cores=2)
     assert eight["n_jobs"] == 2
     assert {k: eight["env"][k] for k in rl.THREAD_VARS} == dict.fromkeys(rl.THREAD_VARS, "1")
-    assert eight["env"]["OMP_WAIT_POLICY"] == "PASSIVE"
+    assert "OMP_WAIT_POLICY" not in eight["env"]   # two jobs at one thread: no worker to spin
     one = _launch(monkeypatch, 1, cores=2)
     assert one["n_jobs"] == 1 and one["env"]["NUMBA_NUM_THREADS"] == "2"  # one job keeps both cores
     wide = _launch(monkeypatch, 3, cores=16)
@@ -58,6 +58,9 @@ def test_threads_are_the_cores_split_between_the_jobs_that_run_at_once(monkeypat
 def test_threads_set_by_the_user_win(monkeypatch):
     knob = _launch(monkeypatch, 8, cores=2, threads_per_job=3)
     assert knob["env"]["NUMBA_NUM_THREADS"] == "3" and knob["n_jobs"] == 2
+    assert knob["env"]["OMP_WAIT_POLICY"] == "PASSIVE"   # 6 threads on 2 cores: idle workers must not spin
+    fits = _launch(monkeypatch, 2, cores=4, threads_per_job=2)
+    assert "OMP_WAIT_POLICY" not in fits["env"]           # 4 threads on 4 cores: libgomp's default wait
     one_var = _launch(monkeypatch, 8, cores=2, env_set={"RAWSLAM_THREADS": "4"})
     assert {k: one_var["env"][k] for k in rl.THREAD_VARS} == dict.fromkeys(rl.THREAD_VARS, "4")
     kept = _launch(monkeypatch, 8, cores=2, env_set={"OMP_WAIT_POLICY": "ACTIVE", "MKL_NUM_THREADS": "2"})

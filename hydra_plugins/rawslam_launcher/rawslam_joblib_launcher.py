@@ -73,8 +73,10 @@ class RawslamJoblibLauncher(JoblibLauncher):
         else:
             threads = threads_for(workers, cores)
         env = {key: str(threads) for key in THREAD_VARS if key not in user_env}
-        if "OMP_WAIT_POLICY" not in user_env:
-            env["OMP_WAIT_POLICY"] = "PASSIVE"  # idle OpenMP threads otherwise spin on the others' cores
+        if "OMP_WAIT_POLICY" not in user_env and workers * threads > cores:
+            # more threads than cores across the jobs at once: an idle worker's spin would take a core another
+            # job computes on (libgomp throttles its spin only against its own process's threads)
+            env["OMP_WAIT_POLICY"] = "PASSIVE"
         # as overrides of each job: every job's config is composed anew from its overrides (the plugin's
         # load_sweep_config), so a change to this launcher's config would not reach it
         extra = [f"++hydra.job.env_set.{key}={value}" for key, value in env.items()]

@@ -6,7 +6,6 @@ missing or broken one only affects its own subcommand.
 from __future__ import annotations
 
 import importlib
-import os
 import sys
 
 BENCHMARKS = {
@@ -32,8 +31,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    # torch and numba each bring an OpenMP runtime; with the default (spinning) wait policy the idle
-    # threads of one steal the two cores from the other, which doubles the rasterizer's time here.
-    # Must be set before torch is imported; an explicit setting by the user wins.
-    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     sys.exit(main())

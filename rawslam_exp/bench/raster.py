@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import statistics
 import time
 from pathlib import Path
@@ -24,6 +23,7 @@ import torch
 
 from rawslam_exp.engine.camera import apply_pose_delta, se3_exp
 from rawslam_exp.engine.render import rasterize
+from rawslam_exp.threads import openmp_wait
 
 SIZES = ((80, 60), (160, 120), (320, 240))
 COUNTS = (2000, 10000, 30000)
@@ -246,7 +246,7 @@ def run(quick: bool = False, reference: bool = True, progress=None) -> dict:
     return {"threads": numba.get_num_threads(),
             "torch_threads": torch.get_num_threads(),
             "numba_threading_layer": _threading_layer(),
-            "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY", ""),
+            **openmp_wait(),
             "cases": cases, "speedup_fwd_bwd": speedup,
             "reference_skipped": sorted(f"{w}x{h}/{n}" for (w, h, n) in REFERENCE_SKIP),
             "slam_loop": slam_loop(reps=3 if quick else 10)}

@@ -36,14 +36,13 @@ import torch
 from rich.table import Table
 
 from rawslam_exp.console import console
+from rawslam_exp.threads import openmp_wait
 
 METHODS = ("ours_hdr", "vanilla_hdr")
 SIZES = {"smoke": ["debug=smoke"], "default": []}
 
 
 def threads_info() -> dict:
-    import os
-
     import numba
 
     try:
@@ -51,7 +50,7 @@ def threads_info() -> dict:
     except ValueError:
         layer = "not initialised"
     return {"torch_threads": torch.get_num_threads(), "numba_threads": numba.get_num_threads(),
-            "numba_threading_layer": layer, "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY", "")}
+            "numba_threading_layer": layer, **openmp_wait()}
 
 
 def phase_table(prof, res, n_frames: int) -> dict:
@@ -208,7 +207,8 @@ def print_profile(cases) -> None:
         console.print(kt)
     c = cases[0]
     console.print(f"threads: torch {c['torch_threads']}, numba {c['numba_threads']} "
-                  f"(layer {c['numba_threading_layer']}), OMP_WAIT_POLICY={c['omp_wait_policy'] or 'unset'}; "
+                  f"(layer {c['numba_threading_layer']}), OMP_WAIT_POLICY={c['omp_wait_policy'] or 'unset'}, "
+                  f"GOMP_SPINCOUNT={c.get('gomp_spincount') or 'unset'}; "
                   "bookkeeping = phase wall time minus the other parts (pose folding, convergence tests, "
                   "densification, pruning, no-grad renders)")
 
