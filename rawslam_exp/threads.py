@@ -3,17 +3,22 @@
 spawn context every child process of ours starts from; and :func:`thread_env`, which gives a child (a seed, a
 ``diagnose basin --jobs`` worker) its share of the threads.
 
-The OpenMP wait is libgomp's own default unless the user sets ``OMP_WAIT_POLICY`` or ``GOMP_SPINCOUNT``: an
-idle worker spins for about 300,000 polls (a few ms) before it sleeps, and only 100 when the process has more
-OpenMP threads than usable cores. Until 2026-12-25 the package forced ``OMP_WAIT_POLICY=PASSIVE``, on the belief
-that torch and numba each run their own OpenMP pool, whose spinning workers would take the cores from each
-other. They do not: pip's torch bundles ``torch/lib/libgomp.so.1`` (soname ``libgomp.so.1``), and numba's
-``omppool`` binds its GOMP symbols to whichever copy with that soname is loaded first, so both share one pool
-in either import order (``LD_DEBUG=bindings``; ``tests/test_threads.py`` checks it). With passive waiting,
-every parallel region paid the sleeping worker's wake-up (48–67 µs in a microbenchmark on the 2-core VMs
-here, more when the host is busy), and a SLAM iteration opens about eight (four numba kernels, four torch
-ops). Measured in ``bench slam`` and ``bench raster`` (README, "Benchmarks", 2026-12-25): the spinning wait
-was faster in every alternation, with the same trajectories to the last bit."""
+The OpenMP wait is libgomp's own default, unless the user sets ``OMP_WAIT_POLICY`` or ``GOMP_SPINCOUNT``, the
+joblib launcher's jobs at once would run more threads than cores (it sets ``PASSIVE`` then) or a submitit preset
+sets ``PASSIVE``: an idle worker spins for about 300,000 polls (a few ms) before it sleeps, and only 100 when the
+process has more OpenMP threads than usable cores. Until 2026-12-25 the package forced ``OMP_WAIT_POLICY=PASSIVE``
+everywhere, on the belief that torch and numba each run their own OpenMP pool, whose spinning workers would take
+the cores from each other. They share one (``tests/test_threads.py`` checks it, from glibc's
+``LD_DEBUG=bindings``). Torch first, as in our processes: torch loads ``libtorch_global_deps.so`` with
+``RTLD_GLOBAL``, which puts its bundled ``torch/lib/libgomp.so.1`` in the global scope, and numba's ``omppool``
+(which asks for the system's ``libgomp.so.1.0.0`` by file name and so loads that copy too) resolves its GOMP and
+thread-count symbols there first; the system copy is left serving a query torch's older copy lacks. Numba first:
+torch's ``libgomp.so.1`` matches the soname of the system copy already loaded, so torch uses that one. With
+passive waiting, every parallel region paid the sleeping worker's wake-up (48–67 µs in a microbenchmark on the
+2-core VMs here), and a SLAM iteration opens about eight (four numba kernels, four torch ops). In ``bench slam``
+and ``bench raster`` processes alternated on a quiet VM (README, "Benchmarks", 2026-12-25) the spinning wait was
+faster in 15 of 17 comparisons at the default size (one ABBA pair 0.99, one interleaved pair a tie) and in 4 of 4
+at the smoke size, with the same ATE to the last digit."""
 from __future__ import annotations
 
 import os
@@ -54,8 +59,10 @@ def spawn_context():
 @contextmanager
 def thread_env(threads: int | None):
     """``THREAD_VARS`` set to ``threads`` around a child's start; None: unchanged. The OpenMP wait settings pass
-    through as they are: the plans that call this give their children at most the cores they have, so a
-    spinning worker takes no core another process needs (and a child at one thread has no worker)."""
+    through as they are: the plans that call this split the thread budget between their children, so a spinning
+    worker takes no core another process needs (and a child at one thread has no worker). A user who raises the
+    threads past the cores by other means (``engine.threads``, which sets torch's inside the run) should also set
+    ``OMP_WAIT_POLICY=PASSIVE``."""
     if threads is None:
         yield
         return

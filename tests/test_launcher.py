@@ -45,6 +45,7 @@ def _launch(monkeypatch, n_batch: int, cores: int, env_set: dict | None = None, 
 
 
 def test_threads_are_the_cores_split_between_the_jobs_that_run_at_once(monkeypatch):
+    monkeypatch.delenv("OMP_WAIT_POLICY", raising=False)  # the shell's own setting would be left alone
     eight = _launch(monkeypatch, 8, cores=2)
     assert eight["n_jobs"] == 2
     assert {k: eight["env"][k] for k in rl.THREAD_VARS} == dict.fromkeys(rl.THREAD_VARS, "1")
@@ -56,11 +57,16 @@ def test_threads_are_the_cores_split_between_the_jobs_that_run_at_once(monkeypat
 
 
 def test_threads_set_by_the_user_win(monkeypatch):
+    monkeypatch.delenv("OMP_WAIT_POLICY", raising=False)  # the shell's own setting would be left alone
     knob = _launch(monkeypatch, 8, cores=2, threads_per_job=3)
     assert knob["env"]["NUMBA_NUM_THREADS"] == "3" and knob["n_jobs"] == 2
     assert knob["env"]["OMP_WAIT_POLICY"] == "PASSIVE"   # 6 threads on 2 cores: idle workers must not spin
     fits = _launch(monkeypatch, 2, cores=4, threads_per_job=2)
     assert "OMP_WAIT_POLICY" not in fits["env"]           # 4 threads on 4 cores: libgomp's default wait
+    own = _launch(monkeypatch, 8, cores=2, env_set={"OMP_NUM_THREADS": "2"})
+    assert own["env"]["OMP_WAIT_POLICY"] == "PASSIVE"     # the user's 2 torch threads per job, 2 jobs, 2 cores
+    monkeypatch.setenv("OMP_WAIT_POLICY", "ACTIVE")        # the shell's setting reaches the jobs: left alone
+    assert "OMP_WAIT_POLICY" not in _launch(monkeypatch, 8, cores=2, threads_per_job=3)["env"]
     one_var = _launch(monkeypatch, 8, cores=2, env_set={"RAWSLAM_THREADS": "4"})
     assert {k: one_var["env"][k] for k in rl.THREAD_VARS} == dict.fromkeys(rl.THREAD_VARS, "4")
     kept = _launch(monkeypatch, 8, cores=2, env_set={"OMP_WAIT_POLICY": "ACTIVE", "MKL_NUM_THREADS": "2"})

@@ -26,7 +26,7 @@ PACKAGES = ("rawslam_exp", "backbones")
 #: (module prefix, layer): the data flow paths/config/console → data → engine, hdr → backbones → eval →
 #: records → runner/app → report, bench, diagnose, sync and the Hydra callback. The longest prefix wins.
 LAYERS: tuple[tuple[str, int], ...] = (
-    ("rawslam_exp", 0),  # the package itself only (sets the OpenMP wait policy, nothing else)
+    ("rawslam_exp", 0),  # the package itself only (a docstring)
     ("rawslam_exp.paths", 0),
     ("rawslam_exp.config", 0),  # the switch groups' schemas; the backbones' are registered in rawslam_exp.compose
     ("rawslam_exp.console", 0),  # the shared rich console and progress factory

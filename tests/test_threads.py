@@ -8,6 +8,7 @@ these tests would say so.
 from __future__ import annotations
 
 import os
+import platform
 import re
 import subprocess
 import sys
@@ -39,33 +40,39 @@ x = torch.randn(1 << 20)
 """
 
 
-def _gomp_parallel_bindings(first: str, second: str, tmp_path: Path) -> dict[str, str]:
-    """Which libgomp file each library's ``GOMP_parallel`` binds to, from glibc's ``LD_DEBUG=bindings`` log
-    of a child that runs ``first`` and then ``second``."""
+#: the symbols that decide which pool a parallel region runs on and how many threads its team has
+TEAM_SYMBOL = re.compile(r"GOMP_\w+|omp_(set|get)_num_threads|omp_get_thread_num")
+BINDING = re.compile(r"binding file (.+?) \[\d+\] to (.+?) \[\d+\]: normal symbol `(\w+)'")
+
+
+def _openmp_bindings(first: str, second: str, tmp_path: Path) -> dict[str, dict[str, str]]:
+    """{library: {symbol: libgomp file}} for the team symbols of numba's ``omppool`` and of ``libtorch_cpu``,
+    from glibc's ``LD_DEBUG=bindings`` log of a child that runs ``first`` and then ``second``."""
     log = tmp_path / "ld"
     env = {**os.environ, "LD_DEBUG": "bindings", "LD_DEBUG_OUTPUT": str(log), "NUMBA_NUM_THREADS": "2",
-           "OMP_NUM_THREADS": "2", "NUMBA_THREADING_LAYER": "omp", "PYTHONPATH": str(ROOT)}
+           "OMP_NUM_THREADS": "2", "NUMBA_THREADING_LAYER": "omp"}
     subprocess.run([sys.executable, "-c", textwrap.dedent(first) + textwrap.dedent(second)], env=env, check=True,
-                   capture_output=True, timeout=300)
+                   capture_output=True, timeout=600, cwd=ROOT)
     text = "".join(p.read_text(errors="replace") for p in tmp_path.glob("ld.*"))
-    found = {}
-    for lib, target in re.findall(r"binding file (\S+) \[\d+\] to (\S+) \[\d+\]: normal symbol `GOMP_parallel'",
-                                  text):
-        for name in ("omppool", "libtorch_cpu"):
-            if name in Path(lib).name:
-                found[name] = target
+    found: dict[str, dict[str, str]] = {"omppool": {}, "libtorch_cpu": {}}
+    for lib, target, symbol in BINDING.findall(text):
+        for name in found:
+            if name in Path(lib).name and TEAM_SYMBOL.fullmatch(symbol):
+                found[name][symbol] = str(Path(target).resolve())
     return found
 
 
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="LD_DEBUG is glibc's dynamic linker")
+@pytest.mark.skipif(not sys.platform.startswith("linux") or platform.libc_ver()[0] != "glibc",
+                    reason="LD_DEBUG is glibc's dynamic linker")
 @pytest.mark.parametrize("order", ["torch_first", "numba_first"])
 def test_numba_and_torch_share_one_openmp_runtime_in_either_import_order(order, tmp_path):
     pytest.importorskip("torch")
     pytest.importorskip("numba")
     first, second = (TORCH_REGION, NUMBA_REGION) if order == "torch_first" else (NUMBA_REGION, TORCH_REGION)
-    found = _gomp_parallel_bindings(first, second, tmp_path)
-    assert set(found) == {"omppool", "libtorch_cpu"}, f"no GOMP_parallel binding logged for {found}"
-    assert Path(found["omppool"]).resolve() == Path(found["libtorch_cpu"]).resolve(), found
+    found = _openmp_bindings(first, second, tmp_path)
+    assert "GOMP_parallel" in found["omppool"] and "GOMP_parallel" in found["libtorch_cpu"], found
+    files = {*found["omppool"].values(), *found["libtorch_cpu"].values()}
+    assert len(files) == 1, f"the team symbols bind to more than one libgomp: {found}"
 
 
 def test_thread_env_sets_the_threads_and_leaves_the_openmp_wait_alone(monkeypatch):

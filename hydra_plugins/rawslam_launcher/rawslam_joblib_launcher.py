@@ -14,6 +14,7 @@ the job's ``app.run_job`` reads ``RAWSLAM_THREADS`` as its budget for running se
 # no `from __future__ import annotations`: Hydra's plugin scan imports this module without registering it in
 # sys.modules, and a dataclass with string annotations then cannot resolve them
 import logging
+import os
 from dataclasses import dataclass
 from typing import Any, Optional, Sequence
 
@@ -73,7 +74,10 @@ class RawslamJoblibLauncher(JoblibLauncher):
         else:
             threads = threads_for(workers, cores)
         env = {key: str(threads) for key in THREAD_VARS if key not in user_env}
-        if "OMP_WAIT_POLICY" not in user_env and workers * threads > cores:
+        # the most threads a job's libraries will start, a user's own OMP_/NUMBA_NUM_THREADS included
+        job_threads = max([threads, *(int(user_env[k]) for k in ("OMP_NUM_THREADS", "NUMBA_NUM_THREADS")
+                                      if str(user_env.get(k, "")).isdigit())])
+        if "OMP_WAIT_POLICY" not in user_env and "OMP_WAIT_POLICY" not in os.environ and workers * job_threads > cores:
             # more threads than cores across the jobs at once: an idle worker's spin would take a core another
             # job computes on (libgomp throttles its spin only against its own process's threads)
             env["OMP_WAIT_POLICY"] = "PASSIVE"

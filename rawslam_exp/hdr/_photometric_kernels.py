@@ -196,8 +196,9 @@ def window_filter_11(src, k, H, W, out):
     """:func:`window_filter` for the 11-tap SSIM window, the same sums in the same order (bit for bit): each
     output is one chain of 11 fused multiply-adds over the taps, vectorised across the row, instead of 11 passes
     that load and store the partial sums. Serial: at 160×90 waking the second OpenMP worker (~40 µs with the
-    passive wait, ``rawslam_exp/__init__.py``) cost more than it saved (0.064 ms serial against 0.071 ms in
-    parallel, 9 maps, quiet microbenchmark 2026-12-24)."""
+    passive wait the package forced until 2026-12-25, ``rawslam_exp/threads.py``) cost more than it saved
+    (0.064 ms serial against 0.071 ms in parallel, 9 maps, quiet microbenchmark 2026-12-24; not measured again
+    with the spinning wait)."""
     _filter_11(src, src, False, k, H, W, out)
 
 
