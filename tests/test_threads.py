@@ -86,3 +86,12 @@ def test_thread_env_sets_the_threads_and_leaves_the_openmp_wait_alone(monkeypatc
     assert os.environ["NUMBA_NUM_THREADS"] == "7" and "MKL_NUM_THREADS" not in os.environ
     with thread_env(None):
         assert os.environ["NUMBA_NUM_THREADS"] == "7"
+
+
+def test_importing_the_package_leaves_the_openmp_wait_to_libgomp():
+    env = {k: v for k, v in os.environ.items() if k not in ("OMP_WAIT_POLICY", "GOMP_SPINCOUNT")}
+    code = ("import os, rawslam_exp, rawslam_exp.app, rawslam_exp.bench.slam, rawslam_exp.bench.raster; "
+            "print(repr(os.environ.get('OMP_WAIT_POLICY')), repr(os.environ.get('GOMP_SPINCOUNT')))")
+    out = subprocess.run([sys.executable, "-c", code], env=env, check=True, capture_output=True, text=True,
+                         timeout=600, cwd=ROOT).stdout.strip().splitlines()[-1]
+    assert out == "None None"
