@@ -82,6 +82,34 @@ def test_fast_matches_reference_dense_early_stop(thr, dtype, tol):
         assert _rel(a, b) <= tol, (name, _rel(a, b))
 
 
+@pytest.mark.parametrize("dtype,tol", [(torch.float64, 1e-9), (torch.float32, 1e-5)])
+def test_fast_lane_windows_at_tile_edges_match_reference(dtype, tol):
+    """Small opaque Gaussians whose footprints start in a tile's last columns and rows: the compositing
+    windows (8 lanes, or 16 in the forward on a znver5 target) then reach past the tile row into the next row's
+    pixels and the padding, where their masked lanes must change nothing. Compared pixel by pixel (the
+    largest difference, not a norm that one wrong pixel would hide in)."""
+    w, h, f = 48, 40, 40.0
+    K = torch.tensor([[f, 0, w / 2], [0, f, h / 2], [0, 0, 1]], dtype=torch.float64)
+    # left edges at columns 14, 15 of the first two tiles (and 31 of the second), rows 15 / 31 / 39
+    uv = torch.tensor([[15.2, 15.6], [14.7, 3.0], [31.4, 15.3], [30.8, 31.5], [46.9, 39.2], [15.5, 39.4],
+                       [8.0, 15.7], [47.3, 15.1], [2.2, 31.8]], dtype=torch.float64)
+    z = torch.linspace(1.0, 2.0, len(uv), dtype=torch.float64)
+    means = torch.stack([(uv[:, 0] - w / 2) / f * z, (uv[:, 1] - h / 2) / f * z, z], 1)
+    quats = torch.tensor([[1.0, 0.0, 0.0, 0.0]] * len(uv), dtype=torch.float64)
+    scales = (torch.tensor([[1.2, 0.9, 1.0]] * len(uv), dtype=torch.float64) * z[:, None] / f)
+    opac = torch.full((len(uv),), 0.95, dtype=torch.float64)
+    colors = torch.rand(len(uv), 3, generator=torch.Generator().manual_seed(3), dtype=torch.float64)
+    inputs = [t.to(dtype) for t in (means, quats, scales, opac, colors, torch.eye(4, dtype=torch.float64))]
+    of, gf = _render_and_grads("fast", inputs, K, w, h, THR8)
+    orf, gr = _render_and_grads("reference", inputs, K, w, h, THR8)
+    assert (orf.alpha > 0.5).sum() >= len(uv)          # every Gaussian covers pixels
+    for key in ("color", "depth", "alpha"):
+        a, b = getattr(of, key), getattr(orf, key)
+        assert float((a - b).detach().abs().max()) <= tol, key
+    for name, a, b in zip(NAMES, gf, gr):
+        assert _rel(a, b) <= 10 * tol, (name, _rel(a, b))
+
+
 @pytest.mark.parametrize("impl", ["fast", "reference"])
 def test_pose_gradient_matches_finite_differences(impl):
     dt = torch.float64

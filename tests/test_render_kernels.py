@@ -223,3 +223,118 @@ def test_profile_attributes_phases_and_changes_nothing():
         assert 0 < sum(prof.kernels[phase].values()) - fwd <= prof.seconds[phase]["raster_bwd"]
     k_ms = prof.kernels_per_iteration_ms("tracking")
     assert k_ms["raster_fwd"] == pytest.approx(1e3 * prof.kernels["tracking"]["raster_fwd"] / 3)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# raster_fwd's window width (16 lanes on a znver5 target, else 8): either width renders the same, bit for bit
+
+def test_forward_lanes_follow_the_compile_targets_features():
+    from numba.core.registry import cpu_target
+
+    assert kn.forward_lanes("znver5", "+avx,+avx2,+avx512f,+fma") == 16
+    assert kn.forward_lanes("znver5", "+avx,+avx2,-avx512f,+fma") == 8
+    assert kn.forward_lanes("znver5", "+avx2,+avx512f,-avx512f") == 8       # the last setting wins, as in LLVM
+    assert kn.forward_lanes("znver5", "+avx512fp16,+avx2") == 8             # only a name that starts with avx512f
+    assert kn.forward_lanes("sapphirerapids", "+avx2,+avx512f") == 8        # LLVM prefers 256-bit vectors there
+    assert kn.forward_lanes("znver3", "+avx2,-avx512f") == 8
+    assert kn.forward_lanes("generic", "") == 8                             # NUMBA_CPU_NAME=generic
+    # the width this process compiles with is the one for numba's own target (what its cache keys kernels by)
+    codegen = cpu_target.target_context.codegen()
+    assert kn.FWD_LANES == kn.forward_lanes(codegen._get_host_cpu_name(), codegen._tm_features)
+    assert kn.FROW == kn.TILE_PIX + kn.FWD_LANES
+
+
+_OTHER_WIDTH = r'''
+import sys
+import numba
+import numpy as np
+from rawslam_exp.engine.render import _kernels as kn
+lanes = int(sys.argv[1])
+kn.FWD_LANES = lanes              # before anything compiles: numba freezes globals into the code it compiles
+kn.FROW, kn._F, kn._F2, kn._F3, kn._F4, kn._F5, kn._F6 = kn.forward_layout(lanes)
+from tests.test_render_kernels import raster_fwd_outputs
+np.savez(sys.argv[3], *raster_fwd_outputs(np.load(sys.argv[2])))
+assert not kn.raster_fwd.stats.cache_hits, "loaded from a cache: not compiled at this width"
+'''
+
+
+def raster_fwd_outputs(cases) -> list:
+    """raster_fwd's outputs (colour, depth, alpha, T, contributor counts) for each case of :func:`forward_cases`."""
+    import numba
+
+    outs = []
+    for k in range(len(cases.files) // 11):
+        p2d, ext, o, c, offsets, gids, size, cst, coords, bg, chunk = (cases[f"arr_{11 * k + j}"] for j in range(11))
+        cst.flags.writeable = False                     # as runs pass it (another signature otherwise)
+        w, h = (int(v) for v in size)
+        out = [np.empty((3, h, w), p2d.dtype), *(np.empty((h, w), p2d.dtype) for _ in range(3)),
+               np.empty((h, w), np.int32)]
+        with numba.parallel_chunksize(int(chunk)):
+            kn.raster_fwd(p2d, ext, o, c, offsets, gids, w, h, cst, coords, bg, *out)
+        outs += out
+    return outs
+
+
+def _edge_case(seed: int, u_lo: float, u_hi: float, sigma_lo: float, sigma_hi: float) -> list:
+    """raster_fwd's inputs for 60 wide, faint Gaussians centred in [u_lo, u_hi) of a 48×16 image, in each of its
+    three tiles: near the image's left edge their dx are inexact, where an early 16-lane kernel rounded them
+    differently from the 8-lane windows."""
+    rng = np.random.default_rng(seed)
+    w, h, n, f = 48, 16, 60, np.float32
+    p2d = np.zeros((n, 7), f)
+    p2d[:, 0] = rng.uniform(u_lo, u_hi, n)
+    p2d[:, 1] = rng.uniform(0, 16, n)
+    sx, sy = rng.uniform(sigma_lo, sigma_hi, n), rng.uniform(2, 5, n)
+    p2d[:, 2], p2d[:, 3], p2d[:, 4] = 1 / sx ** 2, rng.uniform(-0.002, 0.002, n), 1 / sy ** 2
+    p2d[:, 5] = np.sort(rng.uniform(1, 4, n))
+    ext = np.full((n, 2), 40, f)
+    o, c = rng.uniform(0.05, 0.3, n).astype(f), rng.uniform(0, 1, (n, 3)).astype(f)
+    offsets = np.arange(4, dtype=np.int64) * n
+    gids = np.tile(np.arange(n, dtype=np.int64), 3)
+    return [p2d, ext, o, c, offsets, gids, np.array([w, h]), kn.make_consts(1 / 255, f), np.arange(w, dtype=f),
+            np.zeros(3, f), np.array(4)]
+
+
+def forward_cases() -> list:
+    """raster_fwd's inputs: SLAM-like scenes of several sizes, densities and both thresholds (rows of one and two
+    8-pixel windows, partial tiles, early stops), then wide Gaussians at and left of the image's left edge."""
+    import torch
+
+    from rawslam_exp.bench.raster import make_scene
+    from rawslam_exp.engine.render import fast
+
+    ins = []
+    for (w, h, n, sigma, seed), thr in [((37, 29, 120, 1.0, 1), 1 / 255), ((64, 48, 900, 3.0, 2), 1 / 65535),
+                                        ((160, 90, 4000, 1.5, 3), 1 / 255)]:
+        *inputs, K = make_scene(n, w, h, torch.float32, seed=seed, px_sigma=sigma)
+        m, q, s, o, c, w2c = (fast._np(t, np.float32) for t in inputs)
+        cam, cst = fast._cam_params(K, w, h, torch.float32), fast._consts(thr, np.float32)
+        *_, st = fast.forward_arrays(m, q, s, o, c, w2c, np.zeros(3, np.float32), cam, cst, w, h)
+        ins += [st.p2d, st.ext, st.o, st.c, st.tile_offsets, st.tile_gids, np.array([w, h]), cst, st.coords, st.bg,
+                np.array(fast._TILE_CHUNK)]
+    return ins + _edge_case(0, -12, 8, 6, 12) + _edge_case(1, -3, 0, 2.5, 4) + _edge_case(2, 20, 40, 6, 12)
+
+
+def test_forward_windows_of_either_width_render_the_same_bit_for_bit(tmp_path):
+    """raster_fwd at the other width, compiled in a child (with its own numba cache: the cache does not key on
+    the width; the child checks it compiled), against this process's on the same inputs: the outputs equal bit
+    for bit, so a run's trajectory does not depend on which width its host gets."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    other = 8 if kn.FWD_LANES == 16 else 16
+    root = Path(__file__).resolve().parents[1]          # the child imports tests.test_render_kernels from here
+    np.savez(tmp_path / "cases.npz", *forward_cases())
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba")}
+    subprocess.run([sys.executable, "-c", _OTHER_WIDTH, str(other), str(tmp_path / "cases.npz"),
+                    str(tmp_path / "other.npz")], check=True, env=env, cwd=root, timeout=600)
+    ours = raster_fwd_outputs(np.load(tmp_path / "cases.npz"))
+    theirs = np.load(tmp_path / "other.npz")
+    assert len(theirs.files) == len(ours) == 30
+    for k, mine in enumerate(ours):
+        assert np.array_equal(mine, theirs[f"arr_{k}"]), (k, other)
+    counts = ours[4::5]
+    assert all((nc > 0).mean() > 0.5 for nc in counts[:3])      # the scenes: most pixels composited something
+    assert all((nc[:, :16] > 0).mean() > 0.2 for nc in counts[3:])   # the edge cases: the first tile column too

@@ -8,11 +8,12 @@ Layout of the per-Gaussian projection record ``p2d`` (N, 7): u, v, conic a, b, c
 ``ext`` (N, 2): half-widths of the alpha ≥ threshold ellipse (−1: the Gaussian never reaches it).
 
 What makes the compositing loops fast (checked in numba's asm output and timed on a 2-core AVX2 AMD EPYC):
-each (tile, Gaussian) pair visits only the 8-pixel row chunks of its alpha ≥ threshold ellipse's bounding box;
-the lane loop has a fixed trip count of 8, reads nothing but one flat per-pixel state array (indexed with
-unsigned integers, so numba emits no negative-index wraparound), uses a range-reduced polynomial exp in the
-data dtype (nothing in a float32 lane loop may promote to float64: numba turns float32 ∘ int into float64,
-which halves the vector width), selects instead of branches, stores unconditionally (a select between a new
+each (tile, Gaussian) pair visits only the rows of its alpha ≥ threshold ellipse's bounding box, in fixed-width
+lane windows (one or two of 8 per row; in the forward one of 16 on a `znver5` target); the lane loop
+has a fixed trip count, reads nothing but one flat per-pixel state array (indexed with unsigned integers, so
+numba emits no negative-index wraparound), uses a range-reduced polynomial exp in the data dtype (nothing in
+a float32 lane loop may promote to float64: numba turns float32 ∘ int into float64, which halves the vector
+width), selects instead of branches, stores unconditionally (a select between a new
 and the just-loaded value becomes a masked store, slow on AMD), keeps gradient sums in per-lane accumulators
 (one horizontal reduction per pair, not per window), and the kernels use ``error_model="numpy"`` (the default
 Python error model puts a zero-divisor branch before every division, which alone stopped the backward loop
@@ -351,10 +352,10 @@ def _span_box(mx, my, hx, hy, x0, x1, y0, y1, cst):
     """Bounding box of the alpha ≥ threshold ellipse within the tile: rows [ya, yb], columns [xa, xb]
     (empty when ya > yb or xa > xb).
 
-    The compositing loops cover each row's [xa, xb] with 8-lane windows starting at xa (one window for
-    the usual few-pixel footprint): a fixed trip count of 8 vectorises with no remainder loop, lanes
-    past xb are masked, and the exact per-pixel alpha test does the rest. One box per (tile, Gaussian)
-    instead of a span per row: the per-row square root and divisions cost more than they save.
+    The compositing loops cover each row's [xa, xb] with lane windows starting at xa (one or two of 8 lanes;
+    in the forward on a `znver5` target one of 16, :func:`forward_lanes`): a fixed trip count vectorises with no
+    remainder loop, lanes past xb are masked, and the exact per-pixel alpha test does the rest. One box per
+    (tile, Gaussian) instead of a span per row: the per-row square root and divisions cost more than they save.
     """
     ya = max(_floor_int(my - hy, cst), y0)
     yb = min(_ceil_int(my + hy, cst), y1 - 1)
@@ -374,16 +375,93 @@ _U2, _U3, _U4, _U5, _U6 = (np.uint64(k * SROW) for k in range(2, 7))
 _M255 = np.uint64(TILE_PIX - 1)
 
 
+#: numba CPU names where raster_fwd's 16-lane window was measured faster (README, "Benchmarks"). Not on other
+#: AVX-512 targets: LLVM's Intel tunings prefer 256-bit vectors, so 16 lanes would be two registers per window,
+#: the shape that took 1.32× as long with AVX2 code; `znver4`'s 512-bit units are double-pumped and unmeasured.
+FWD_16_LANE_CPUS = ("znver5",)
+
+
+def forward_lanes(cpu_name: str | None = None, cpu_features: str | None = None) -> int:
+    """Lanes of raster_fwd's float32 window: 16 on a compile target in :data:`FWD_16_LANE_CPUS` with AVX-512F (one
+    512-bit register), else 8 (one AVX2 register). The target is numba's (``NUMBA_CPU_NAME`` /
+    ``NUMBA_CPU_FEATURES`` if set, else the host's, as numba reads them), so the width matches the code it is
+    compiled into; numba's on-disk cache keys kernels by CPU name and features, so a cache compiled with one
+    width is not loaded for the other.
+
+    Why a width per target: on this project's `znver5` VM the 16-lane window took raster_fwd 0.76× as long, and
+    with AVX2-only code for the same host 1.32× as long (two registers per window, and most rows need only one
+    8-pixel window). The outputs are the same bit for bit either way (see raster_fwd)."""
+    from llvmlite import binding as ll
+    from numba.core import codegen, config
+
+    if cpu_name is None:
+        cpu_name = config.CPU_NAME or ll.get_host_cpu_name()     # CPUCodegen._get_host_cpu_name
+    if cpu_features is None:                                      # CPUCodegen._get_host_cpu_features
+        cpu_features = config.CPU_FEATURES if config.CPU_FEATURES is not None else codegen.get_host_cpu_features()
+    flags = {tok[1:]: tok[0] == "+" for tok in cpu_features.split(",") if tok[:1] in "+-" and len(tok) > 1}
+    return 16 if cpu_name in FWD_16_LANE_CPUS and flags.get("avx512f", False) else 8
+
+
+def forward_layout(lanes: int) -> tuple:
+    """raster_fwd's state row length (the tile's pixels padded by one window) and its row offsets 1–6."""
+    row = TILE_PIX + lanes
+    return (row, *(np.uint64(k * row) for k in range(1, 7)))
+
+
+FWD_LANES = forward_lanes()
+FROW, _F, _F2, _F3, _F4, _F5, _F6 = forward_layout(FWD_LANES)
+
+
+@njit(inline="always", fastmath=FM, error_model="numpy")
+def _fwd_window(st, base, dx, lim, lanes, o, a, b, cyy, dy, c0, c1, c2, z, kf, cst):
+    """One window of raster_fwd's compositing: ``lanes`` pixels of a row from state index ``base``, the first
+    at ``dx − 1`` from the Gaussian's centre; lanes past ``lim`` are masked (their stores leave the state
+    as it was). ``lanes`` is a constant at each call site, so the loop has a fixed trip count."""
+    one, zero, nhalf = cst[C_ONE], cst[C_ZERO], -cst[C_HALF]
+    thr, amax, tstop, emin = cst[C_THR], cst[C_AMAX], cst[C_TSTOP], cst[C_EXPMIN]
+    for l in range(lanes):
+        li = np.uint64(l)
+        i = base + li
+        dx -= one
+        inwin = l <= lim                    # lane pixel x <= xb
+        power = nhalf * (a * dx * dx + cyy) - b * dx * dy
+        al = min(amax, o * _exp(power, emin, cst))
+        T = st[i]
+        ncv = st[i + _F6]
+        tT = T * (one - al)
+        ok = inwin & (power <= zero) & (al >= thr) & (T > zero)
+        stop = ok & (tT < tstop)
+        add = ok & (tT >= tstop)
+        w = al * T if add else zero
+        st[i + _F] += w * c0
+        st[i + _F2] += w * c1
+        st[i + _F3] += w * c2
+        st[i + _F4] += w * z
+        # an unconditional store of a value equal to the select (T·1 = T, T·−1 marks the
+        # stop): a select between the new and the loaded value becomes a masked store,
+        # which is slow on AMD cores; the contributor count likewise as an add
+        st[i] = T * ((one - al) if add else (-one if stop else one))
+        st[i + _F6] = ncv + ((kf - ncv) if add else zero)   # exact: small integers
+        # stops counted per lane and summed once per pair: a sum across the lanes in every
+        # window was a serial chain of horizontal adds through the whole pair
+        st[_F5 + li] += one if stop else zero
+
+
 @njit(parallel=True, cache=True, fastmath=FM, error_model="numpy")
 def raster_fwd(p2d, ext, opac, colors, tile_offsets, tile_gids, width, height, cst, coords, bg,
                out_color, out_depth, out_alpha, out_T, out_nc):
-    """rasterize_to_pixels, forward: front-to-back compositing per tile, visiting only the 8-pixel row
-    chunks that intersect each Gaussian's alpha ≥ threshold ellipse (the per-pixel test stays exact)."""
+    """rasterize_to_pixels, forward: front-to-back compositing per tile, visiting only the rows of each
+    Gaussian's alpha ≥ threshold ellipse's bounding box, from its first column, in one or two 8-lane windows per
+    row, or one 16-lane window where :func:`forward_lanes` says so (the per-pixel test stays exact).
+
+    The two widths give the same outputs bit for bit: each pixel's lane does the same arithmetic in the same
+    order, and the 16-lane window is taken only where its dx are exact (below). Masked lanes (past the box, up to
+    a window into the next tile row) store what they loaded and add w·c = 0, so inputs must be finite: an
+    infinite colour or depth would make that 0·∞ a NaN (in the 8-lane windows as well)."""
     tw = (width + TILE - 1) // TILE
     th = (height + TILE - 1) // TILE
     n_tiles = tw * th
-    one, zero, nhalf = cst[C_ONE], cst[C_ZERO], -cst[C_HALF]
-    thr, amax, tstop, emin = cst[C_THR], cst[C_AMAX], cst[C_TSTOP], cst[C_EXPMIN]
+    one, zero = cst[C_ONE], cst[C_ZERO]
     for t in prange(n_tiles):
         tyi = t // tw
         txi = t - tyi * tw
@@ -391,12 +469,12 @@ def raster_fwd(p2d, ext, opac, colors, tile_offsets, tile_gids, width, height, c
         y0 = tyi * TILE
         x1 = min(x0 + TILE, width)
         y1 = min(y0 + TILE, height)
-        # all per-pixel state in one flat array, rows of SROW: T, C0, C1, C2, D, per-lane stop counts (8),
+        # all per-pixel state in one flat array, rows of FROW: T, C0, C1, C2, D, per-lane stop counts (FWD_LANES),
         # n_contrib. A pixel that has stopped keeps its T with the sign flipped (T > 0 is "still
         # compositing"), so the done flag costs no store of its own.
-        st = np.zeros(7 * SROW, p2d.dtype)
+        st = np.zeros(7 * FROW, p2d.dtype)
         ndone = zero
-        for i in range(SROW):
+        for i in range(FROW):
             st[i] = one
         for i in range(TILE_PIX):
             if (i % TILE) >= x1 - x0 or (i // TILE) >= y1 - y0:
@@ -412,61 +490,45 @@ def raster_fwd(p2d, ext, opac, colors, tile_offsets, tile_gids, width, height, c
             a, b, c, z = p2d[g, 2], p2d[g, 3], p2d[g, 4], p2d[g, 5]
             c0, c1, c2 = colors[g, 0], colors[g, 1], colors[g, 2]
             ya, yb, xa, xb = _span_box(mx, my, ext[g, 0], ext[g, 1], x0, x1, y0, y1, cst)
-            nwin = (xb - xa + 8) >> 3
+            # the 16-lane window (float32 only) where every dx it forms, mx − n for the integers n in [xa − 1,
+            # xa + 16], is exact (|mx − n| ≤ mx): there each pixel's dx is the 8-lane windows' to the bit, whichever
+            # way LLVM evaluates the float induction variable. Near the image's left edge it can round differently.
+            wide = (FWD_LANES == 16 and p2d.itemsize == 4 and xa >= 1
+                    and _i32_to_float(np.int32(xa + 16), mx) <= mx + mx)
             for py in range(ya, yb + 1):
                 dy = my - coords[py]
                 cyy = c * dy * dy
-                for ch in range(nwin):
-                    xs = xa + ch * 8
-                    # the mask is a no-op (base < 256) that tells LLVM so: then the state rows cannot overlap
-                    # the stop counts in row 5 and the lane loop still vectorises
-                    base = np.uint64((py - y0) * TILE + (xs - x0)) & _M255
-                    # dx as a float induction variable: no array loads in the lane loop besides the
-                    # state, so LLVM can prove the lanes independent and vectorise them
-                    dx = mx - coords[xs] + one
-                    lim = xb - xs
-                    for l in range(8):
-                        li = np.uint64(l)
-                        i = base + li
-                        dx -= one
-                        inwin = l <= lim                    # lane pixel x <= xb
-                        power = nhalf * (a * dx * dx + cyy) - b * dx * dy
-                        al = min(amax, o * _exp(power, emin, cst))
-                        T = st[i]
-                        ncv = st[i + _U6]
-                        tT = T * (one - al)
-                        ok = inwin & (power <= zero) & (al >= thr) & (T > zero)
-                        stop = ok & (tT < tstop)
-                        add = ok & (tT >= tstop)
-                        w = al * T if add else zero
-                        st[i + _U] += w * c0
-                        st[i + _U2] += w * c1
-                        st[i + _U3] += w * c2
-                        st[i + _U4] += w * z
-                        # an unconditional store of a value equal to the select (T·1 = T, T·−1 marks the
-                        # stop): a select between the new and the loaded value becomes a masked store,
-                        # which is slow on AMD cores; the contributor count likewise as an add
-                        st[i] = T * ((one - al) if add else (-one if stop else one))
-                        st[i + _U6] = ncv + ((kf - ncv) if add else zero)   # exact: small integers
-                        # stops counted per lane and summed once per pair: a sum across the lanes in every
-                        # window was a serial chain of horizontal adds through the whole pair
-                        st[_U5 + li] += one if stop else zero
+                if wide:
+                    # one window per row: the mask is a no-op (base < 256) that tells LLVM so, so that the state
+                    # rows cannot overlap the stop counts in row 5 and the lane loop still vectorises; dx as a
+                    # float induction variable, so the lane loop loads nothing but the state
+                    base = np.uint64((py - y0) * TILE + (xa - x0)) & _M255
+                    _fwd_window(st, base, mx - coords[xa] + one, xb - xa, 16, o, a, b, cyy, dy, c0, c1, c2, z, kf,
+                                cst)
+                else:
+                    # one or two windows (a loop over them, as the 8-lane kernel always had: with 16 lanes such
+                    # a loop took raster_fwd 1.46× as long, with 8 an `if` for the second window 1.03×)
+                    for ch in range((xb - xa + 8) >> 3):
+                        xs = xa + ch * 8
+                        base = np.uint64((py - y0) * TILE + (xs - x0)) & _M255
+                        _fwd_window(st, base, mx - coords[xs] + one, xb - xs, 8, o, a, b, cyy, dy, c0, c1, c2, z,
+                                    kf, cst)
             stopped = zero
-            for l in range(8):
-                stopped += st[_U5 + np.uint64(l)]      # exact: small integers
+            for l in range(FWD_LANES):
+                stopped += st[_F5 + np.uint64(l)]      # exact: small integers
             if ndone + stopped >= TILE_PIX:
                 break
         for py in range(y0, y1):
             for px in range(x0, x1):
                 i = (py - y0) * TILE + (px - x0)
                 T = abs(st[i])                    # stopped pixels carry −T
-                out_color[0, py, px] = st[SROW + i] + T * bg[0]
-                out_color[1, py, px] = st[2 * SROW + i] + T * bg[1]
-                out_color[2, py, px] = st[3 * SROW + i] + T * bg[2]
-                out_depth[py, px] = st[4 * SROW + i]
+                out_color[0, py, px] = st[FROW + i] + T * bg[0]
+                out_color[1, py, px] = st[2 * FROW + i] + T * bg[1]
+                out_color[2, py, px] = st[3 * FROW + i] + T * bg[2]
+                out_depth[py, px] = st[4 * FROW + i]
                 out_alpha[py, px] = one - T
                 out_T[py, px] = T
-                out_nc[py, px] = int(st[6 * SROW + i])
+                out_nc[py, px] = int(st[6 * FROW + i])
 
 
 # lane accumulators of raster_bwd, after the 7 state rows: one 8-lane row per gradient component. Summing
