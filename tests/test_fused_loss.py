@@ -329,6 +329,38 @@ def test_eleven_tap_window_kernels_are_the_general_ones_bit_for_bit(shape, dtype
 
 
 @pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_eleven_tap_window_kernels_do_not_depend_on_the_threads(dtype):
+    """The 11-tap kernels filter their maps in parallel, each with its own scratch rows: one thread and all of
+    them give the same bits (a scratch buffer shared between maps would not), and repeated calls too."""
+    import numba
+    import numpy as np
+
+    from rawslam_exp.hdr import _photometric_kernels as pk
+
+    H_, W_ = 90, 160
+    k = _GaussianWindow(torch.zeros(1, dtype=dtype)).k.numpy()
+    stack = (np.random.default_rng(7).random(9 * H_ * W_) - 0.3).astype(k.dtype)
+    xs, ys = stack[: 3 * H_ * W_], stack[3 * H_ * W_: 6 * H_ * W_]
+    calls = {"window_filter_11": lambda out: pk.window_filter_11(stack, k, H_, W_, out),
+             "window_filter_adjoint_11": lambda out: pk.window_filter_adjoint_11(stack, k, H_, W_, out),
+             "ssim_window_11": lambda out: pk.ssim_window_11(xs, ys, k, H_, W_, out)}
+    threads = numba.get_num_threads()
+    try:
+        numba.set_num_threads(1)
+        serial = {}
+        for name, call in calls.items():
+            serial[name] = np.full_like(stack, np.nan)
+            call(serial[name])
+    finally:
+        numba.set_num_threads(threads)
+    for name, call in calls.items():
+        for _ in range(3):
+            got = np.full_like(stack, np.nan)
+            call(got)
+            assert np.array_equal(got, serial[name]), (name, numba.get_num_threads())
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
 def test_tonemap_epsilon_in_the_kernel_is_torchs_add(dtype):
     """The 16-bit SSIM tonemap's + ε, formed in ``photometric_pixels`` (``xc_add``), equals torch's
     ``clamp(x, 0, 1).add_(ε)`` bit for bit (what the kernel path did before), and without ``xc_add`` xc is the

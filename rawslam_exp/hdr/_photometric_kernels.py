@@ -20,8 +20,8 @@ tonemap's power is torch's vectorised ``pow``, in place between the kernels). Th
 reflect pad, an 11-tap Gaussian along rows, then along columns. :func:`window_filter` and its adjoint are tap-outer,
 pixel-inner row updates for any window; ``window_filter_11`` and ``window_filter_adjoint_11`` form the same sums
 in the same order for the 11-tap window as one fused multiply-add chain per output, vectorised across the row,
-and equal them bit for bit (``tests/test_fused_loss.py``); they run serially (waking the second OpenMP worker
-costs more than it saves at these sizes), and ``ssim_window_11`` forms the moments as it reads the rows.
+and equal them bit for bit (``tests/test_fused_loss.py``); they run the maps in parallel (each map's sums as
+the serial loop's), and ``ssim_window_11`` forms the moments as it reads the rows.
 """
 from __future__ import annotations
 
@@ -136,9 +136,9 @@ def _filter_11(src, ys, moments, k, H, W, out):
     k0, k1, k2, k3, k4, k5, k6, k7, k8, k9, k10 = k[0], k[1], k[2], k[3], k[4], k[5], k[6], k[7], k[8], k[9], k[10]
     n_maps = out.shape[0] // (H * W)
     n_src = src.shape[0]
-    row = np.empty(W + 2 * p, src.dtype)
-    tmp = np.empty(H * W, src.dtype)
-    for c in range(n_maps):
+    for c in prange(n_maps):
+        row = np.empty(W + 2 * p, src.dtype)
+        tmp = np.empty(H * W, src.dtype)
         base = c * H * W
         moment = 0
         src0 = base
@@ -191,18 +191,20 @@ def _filter_11(src, ys, moments, k, H, W, out):
                 out[o0 + v] = acc
 
 
-@njit(cache=True, fastmath=FM, error_model="numpy")
+@njit(parallel=True, cache=True, fastmath=FM, error_model="numpy")
 def window_filter_11(src, k, H, W, out):
     """:func:`window_filter` for the 11-tap SSIM window, the same sums in the same order (bit for bit): each
     output is one chain of 11 fused multiply-adds over the taps, vectorised across the row, instead of 11 passes
-    that load and store the partial sums. Serial: at 160×90 waking the second OpenMP worker (~40 µs with the
-    passive wait the package forced until 2026-12-25, ``rawslam_exp/threads.py``) cost more than it saved
-    (0.064 ms serial against 0.071 ms in parallel, 9 maps, quiet microbenchmark 2026-12-24; not measured again
-    with the spinning wait)."""
+    that load and store the partial sums. The maps in parallel (the ``prange`` of the inlined
+    :func:`_filter_11`; each map's sums are the serial loop's, so the bits do not depend on the threads): with
+    libgomp's spinning wait (the default since 2026-12-25, ``rawslam_exp/threads.py``) 0.081 ms against 0.130 ms
+    serial for ``ssim_window_11``'s 9 maps at 160×90 on 2 threads (``znver3`` VM, 2026-12-25, medians of 6
+    alternating rounds). Under the passive wait the package forced before, waking the second worker (~40 µs)
+    had cost more than it saved (0.071 against 0.064 ms, 2026-12-24), so these ran serially until then."""
     _filter_11(src, src, False, k, H, W, out)
 
 
-@njit(cache=True, fastmath=FM, error_model="numpy")
+@njit(parallel=True, cache=True, fastmath=FM, error_model="numpy")
 def ssim_window_11(xs, ys, k, H, W, out):
     """out = :func:`window_filter_11` of :func:`ssim_moments`' stack [xs, xs², xs·ys] (3·len(xs),), the stack
     formed row by row as the filter reads it (bit for bit the two kernels, without the stack's pass)."""
@@ -239,24 +241,25 @@ def _border_columns_11(tl, tr, k, W, H, lb, rb):
                     rb[u - lo2, i] += kt * tr[r, i]
 
 
-@njit(cache=True, fastmath=FM, error_model="numpy")
+@njit(parallel=True, cache=True, fastmath=FM, error_model="numpy")
 def window_filter_adjoint_11(g, k, H, W, out):
     """:func:`window_filter_adjoint` for the 11-tap window, bit for bit: rows and columns whose sum is the plain
     11-tap chain (no reflected or missing tap, no border fold) are that chain in the scatter's order (source row
     ascending for Vᵀ, tap ascending for Hᵀ); the border rows go through the scatter itself, the border columns
-    through the scatter's sums for all rows at once (:func:`_border_columns_11`), then the fold. Serial, as
-    :func:`window_filter_11` (0.102 ms against 0.114 ms in parallel, 9 maps at 160×90)."""
+    through the scatter's sums for all rows at once (:func:`_border_columns_11`), then the fold. The maps in
+    parallel, as :func:`window_filter_11` (0.126 ms against 0.214 ms serial, 9 maps at 160×90, the same
+    microbenchmark; 0.114 against 0.102 ms under the passive wait)."""
     p = 5
     K = 11
     k0, k1, k2, k3, k4, k5, k6, k7, k8, k9, k10 = k[0], k[1], k[2], k[3], k[4], k[5], k[6], k[7], k[8], k[9], k[10]
     n_maps = g.shape[0] // (H * W)
     lo2 = max(W - 1, 2 * p + 1)
-    tmp = np.empty(H * W, g.dtype)
-    tl = np.empty((2 * p + 1, H), g.dtype)
-    tr = np.empty((2 * p + 1, H), g.dtype)
-    lb = np.empty((2 * p + 1, H), g.dtype)
-    rb = np.empty((2 * p + 1, H), g.dtype)
-    for c in range(n_maps):
+    for c in prange(n_maps):
+        tmp = np.empty(H * W, g.dtype)
+        tl = np.empty((2 * p + 1, H), g.dtype)
+        tr = np.empty((2 * p + 1, H), g.dtype)
+        lb = np.empty((2 * p + 1, H), g.dtype)
+        rb = np.empty((2 * p + 1, H), g.dtype)
         base = c * H * W
         # Vᵀ, rows whose sum has the 11 direct terms only: in the scatter's order (source row ascending)
         for j in range(p + 1, H - 1 - p):
