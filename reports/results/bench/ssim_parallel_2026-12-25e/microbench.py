@@ -8,9 +8,9 @@ first, medians; outputs compared bit for bit. Run from the repository root:
 import time
 
 import numpy as np
-import pk_serial as S  # noqa: E402  (e793d4e's kernels, see above)
 import torch
 
+import pk_serial as S  # e793d4e's serial kernels, written to /tmp as above
 from rawslam_exp.hdr import _photometric_kernels as P
 
 torch.set_num_threads(2)
