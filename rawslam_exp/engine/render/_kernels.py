@@ -412,18 +412,32 @@ FWD_LANES = forward_lanes()
 FROW, _F, _F2, _F3, _F4, _F5, _F6 = forward_layout(FWD_LANES)
 
 
+@njit(inline="always", error_model="numpy")
+def _lane_limit(lim, like):
+    """The last lane of a window inside the box, as a float of ``like``'s type, for the lane mask
+    ``lane <= limit`` (lanes and limits are small integers, exact in either float type).
+
+    Why a float compare: the int64 compare of the lane index made LLVM pack every mask of the window loop to
+    16-bit lanes and back (about 25 shuffles in a 120-instruction float32 window); with all compares at the
+    float width the masks stay as the compares produce them. The mask is the same either way."""
+    return _i32_to_float(np.int32(lim), like)
+
+
 @njit(inline="always", fastmath=FM, error_model="numpy")
-def _fwd_window(st, base, dx, lim, lanes, o, a, b, cyy, dy, c0, c1, c2, z, kf, cst):
+def _fwd_window(st, base, dx, limf, lanes, o, a, b, cyy, dy, c0, c1, c2, z, kf, cst):
     """One window of raster_fwd's compositing: ``lanes`` pixels of a row from state index ``base``, the first
-    at ``dx − 1`` from the Gaussian's centre; lanes past ``lim`` are masked (their stores leave the state
-    as it was). ``lanes`` is a constant at each call site, so the loop has a fixed trip count."""
+    at ``dx − 1`` from the Gaussian's centre; lanes past ``limf`` (the last lane in the box, as a float) are masked
+    (their stores leave the state as it was). ``lanes`` is a constant at each call site, so the loop has a fixed
+    trip count."""
     one, zero, nhalf = cst[C_ONE], cst[C_ZERO], -cst[C_HALF]
     thr, amax, tstop, emin = cst[C_THR], cst[C_AMAX], cst[C_TSTOP], cst[C_EXPMIN]
+    lf = -one
     for l in range(lanes):
         li = np.uint64(l)
         i = base + li
         dx -= one
-        inwin = l <= lim                    # lane pixel x <= xb
+        lf += one                           # the lane index as a float (exact: small integers)
+        inwin = lf <= limf                  # lane pixel x <= xb (see _lane_limit)
         power = nhalf * (a * dx * dx + cyy) - b * dx * dy
         al = min(amax, o * _exp(power, emin, cst))
         T = st[i]
@@ -503,16 +517,16 @@ def raster_fwd(p2d, ext, opac, colors, tile_offsets, tile_gids, width, height, c
                     # rows cannot overlap the stop counts in row 5 and the lane loop still vectorises; dx as a
                     # float induction variable, so the lane loop loads nothing but the state
                     base = np.uint64((py - y0) * TILE + (xa - x0)) & _M255
-                    _fwd_window(st, base, mx - coords[xa] + one, xb - xa, 16, o, a, b, cyy, dy, c0, c1, c2, z, kf,
-                                cst)
+                    _fwd_window(st, base, mx - coords[xa] + one, _lane_limit(xb - xa, mx), 16, o, a, b, cyy, dy,
+                                c0, c1, c2, z, kf, cst)
                 else:
                     # one or two windows (a loop over them, as the 8-lane kernel always had: with 16 lanes such
                     # a loop took raster_fwd 1.46× as long, with 8 an `if` for the second window 1.03×)
                     for ch in range((xb - xa + 8) >> 3):
                         xs = xa + ch * 8
                         base = np.uint64((py - y0) * TILE + (xs - x0)) & _M255
-                        _fwd_window(st, base, mx - coords[xs] + one, xb - xs, 8, o, a, b, cyy, dy, c0, c1, c2, z,
-                                    kf, cst)
+                        _fwd_window(st, base, mx - coords[xs] + one, _lane_limit(xb - xs, mx), 8, o, a, b, cyy, dy,
+                                    c0, c1, c2, z, kf, cst)
             stopped = zero
             for l in range(FWD_LANES):
                 stopped += st[_F5 + np.uint64(l)]      # exact: small integers
@@ -622,12 +636,14 @@ def _raster_bwd_tile(t, p2d, ext, opac, colors, tile_offsets, tile_gids, width, 
                 # dx as a float induction variable: no array loads in the lane loop besides the
                 # state, so LLVM can prove the lanes independent and vectorise them
                 dx = mx - coords[xs] + one
-                lim = xb - xs
+                limf = _lane_limit(xb - xs, mx)
+                lf = -one
                 for l in range(8):
                     li = np.uint64(l)
                     i = base + li
                     dx -= one
-                    inwin = l <= lim                    # lane pixel x <= xb
+                    lf += one                           # the lane index as a float (exact)
+                    inwin = lf <= limf                  # lane pixel x <= xb (see _lane_limit)
                     power = nhalf * (a * dx * dx + cyy) - b * dx * dy
                     G = _exp(power, emin, cst)
                     ar = o * G
