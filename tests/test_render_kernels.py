@@ -54,6 +54,60 @@ def test_floor_and_ceil_without_libm_are_math_floor_and_ceil(dtype):
     assert lo.tolist() == [2 ** 30, -(2 ** 30)] and hi.tolist() == [2 ** 30, -(2 ** 30)]
 
 
+@njit(cache=False, fastmath=kn.FM, error_model="numpy")
+def _pixels_outside_box(p2d, opac, cst, reach):
+    """For each Gaussian: the pixels within ``reach`` of its extent box that pass the compositing loops' alpha
+    test (their arithmetic) but lie outside :func:`_span_box`'s box; and how many pass in all."""
+    n = p2d.shape[0]
+    ext = np.empty((n, 2), p2d.dtype)
+    visible = np.ones(n, np.bool_)
+    one, zero, nhalf = cst[kn.C_ONE], cst[kn.C_ZERO], -cst[kn.C_HALF]
+    thr, amax, emin = cst[kn.C_THR], cst[kn.C_AMAX], cst[kn.C_EXPMIN]
+    outside, passing = 0, 0
+    for g in range(n):
+        kn._extent_one(g, p2d, opac, visible, cst, ext)
+        mx, my, a, b, c, o = p2d[g, 0], p2d[g, 1], p2d[g, 2], p2d[g, 3], p2d[g, 4], opac[g]
+        hx, hy = ext[g, 0], ext[g, 1]
+        ya, yb, xa, xb = kn._span_box(mx, my, hx, hy, -100000, 100000, -100000, 100000, cst)
+        for py in range(int(np.floor(my - hy)) - reach, int(np.ceil(my + hy)) + reach + 1):
+            dy = my - py * one
+            cyy = c * dy * dy
+            for px in range(int(np.floor(mx - hx)) - reach, int(np.ceil(mx + hx)) + reach + 1):
+                dx = mx - px * one
+                power = nhalf * (a * dx * dx + cyy) - b * dx * dy
+                al = min(amax, o * kn._exp(power, emin, cst))
+                if power <= zero and al >= thr:
+                    passing += 1
+                    if not (ya <= py <= yb and xa <= px <= xb):
+                        outside += 1
+    return outside, passing
+
+
+@pytest.mark.parametrize("thr", [1 / 255, 1 / 65535], ids=["thr255", "thr65535"])
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_span_box_holds_every_pixel_that_passes_the_alpha_test(dtype, thr):
+    """The compositing box (pixel centres inside the margin-enlarged extent, rows ceil(my − hy) … floor(my + hy),
+    columns floor(mx − hx) … floor(mx + hx)) leaves out no pixel that the loops' own alpha test would pass:
+    sub-pixel to 6-pixel footprints, any orientation, opacities from just above the threshold to 1."""
+    rng = np.random.default_rng(7)
+    n = 4000
+    sx, sy = np.exp(rng.uniform(np.log(0.2), np.log(6.0), (2, n)))
+    th = rng.uniform(0, np.pi, n)
+    cos, sin = np.cos(th), np.sin(th)
+    A = cos ** 2 * sx ** 2 + sin ** 2 * sy ** 2
+    B = cos * sin * (sx ** 2 - sy ** 2)
+    C = sin ** 2 * sx ** 2 + cos ** 2 * sy ** 2
+    det = A * C - B * B
+    p2d = np.zeros((n, 7))
+    p2d[:, 0], p2d[:, 1] = rng.uniform(20, 80, (2, n))
+    p2d[:, 2], p2d[:, 3], p2d[:, 4] = C / det, -B / det, A / det
+    opac = np.where(rng.random(n) < 0.5, thr * rng.uniform(1.0, 1.5, n), rng.uniform(thr, 1.0, n))
+    cst = kn.make_consts(thr, dtype)
+    outside, passing = _pixels_outside_box(p2d.astype(dtype), opac.astype(dtype), cst, 3)
+    assert passing > n
+    assert outside == 0
+
+
 # ---------------------------------------------------------------------------------------------------------
 # warm-up: no compilation afterwards
 

@@ -349,18 +349,26 @@ def ellipse_extent(p2d, opac, visible, cst, ext):
 
 @njit(inline="always", fastmath=FM, error_model="numpy")
 def _span_box(mx, my, hx, hy, x0, x1, y0, y1, cst):
-    """Bounding box of the alpha ≥ threshold ellipse within the tile: rows [ya, yb], columns [xa, xb]
-    (empty when ya > yb or xa > xb).
+    """The pixels of the tile whose centres lie in the (margin-enlarged) bounding box of the alpha ≥ threshold
+    ellipse, [mx ± hx] × [my ± hy] (:func:`_extent_one`): rows [ya, yb], columns [xa, xb] (empty when ya > yb
+    or xa > xb).
 
     The compositing loops cover each row's [xa, xb] with lane windows starting at xa (one or two of 8 lanes;
     in the forward on a `znver5` target one of 16, :func:`forward_lanes`): a fixed trip count vectorises with no
     remainder loop, lanes past xb are masked, and the exact per-pixel alpha test does the rest. One box per
     (tile, Gaussian) instead of a span per row: the per-row square root and divisions cost more than they save.
+
+    Pixel centres are the integer coordinates (``coords``), so the rows are ceil(my − hy) … floor(my + hy) and
+    the last column floor(mx + hx): a pixel outside fails the alpha test (the margin of ``ext`` is far above the
+    rounding of the test), so the outputs are what the wider floor/ceil box gave, bit for bit, with about a
+    quarter fewer windows on ``bench slam``'s tracking renders. The first column stays floor(mx − hx): the
+    windows start there, and a pixel's dx (a float induction from the window's start) is only known to round
+    the same way from the same start.
     """
-    ya = max(_floor_int(my - hy, cst), y0)
-    yb = min(_ceil_int(my + hy, cst), y1 - 1)
+    ya = max(_ceil_int(my - hy, cst), y0)
+    yb = min(_floor_int(my + hy, cst), y1 - 1)
     xa = max(_floor_int(mx - hx, cst), x0)
-    xb = min(_ceil_int(mx + hx, cst), x1 - 1)
+    xb = min(_floor_int(mx + hx, cst), x1 - 1)
     if xb < xa:
         return 1, 0, 1, 0
     return ya, yb, xa, xb
