@@ -8,9 +8,10 @@ Layout of the per-Gaussian projection record ``p2d`` (N, 7): u, v, conic a, b, c
 ``ext`` (N, 2): half-widths of the alpha ≥ threshold ellipse (−1: the Gaussian never reaches it).
 
 What makes the compositing loops fast (checked in numba's asm output and timed on a 2-core AVX2 AMD EPYC):
-each (tile, Gaussian) pair visits only the rows of its alpha ≥ threshold ellipse's bounding box, in fixed-width
-lane windows (one or two of 8 per row; in the forward one of 16 on a `znver5` target); the lane loop
-has a fixed trip count, reads nothing but one flat per-pixel state array (indexed with unsigned integers, so
+each (tile, Gaussian) pair visits only the pixel centres inside its alpha ≥ threshold ellipse's bounding box
+(:func:`_span_box`), in fixed-width lane windows (one or two of 8 per row; in the forward one of 16 on a `znver5`
+target); the lane loop has a fixed trip count, compares only at the float width (the lane mask too:
+:func:`_lane_limit`), reads nothing but one flat per-pixel state array (indexed with unsigned integers, so
 numba emits no negative-index wraparound), uses a range-reduced polynomial exp in the data dtype (nothing in
 a float32 lane loop may promote to float64: numba turns float32 ∘ int into float64, which halves the vector
 width), selects instead of branches, stores unconditionally (a select between a new
