@@ -361,8 +361,8 @@ def _span_box(mx, my, hx, hy, x0, x1, y0, y1, cst):
 
     Pixel centres are the integer coordinates (``coords``), so the rows are ceil(my − hy) … floor(my + hy) and
     the last column floor(mx + hx): a pixel outside fails the alpha test (the margin of ``ext`` is far above the
-    rounding of the test), so the outputs are what the wider floor/ceil box gave, bit for bit, with about a
-    quarter fewer windows on ``bench slam``'s tracking renders. The first column stays floor(mx − hx): the
+    rounding of the test), so the outputs are what the wider floor/ceil box gave, bit for bit, with 22–24 %
+    fewer windows on ``bench slam``'s tracking renders. The first column stays floor(mx − hx): the
     windows start there, and a pixel's dx (a float induction from the window's start) is only known to round
     the same way from the same start.
     """
@@ -427,8 +427,8 @@ def _lane_limit(lim, like):
     ``lane <= limit`` (lanes and limits are small integers, exact in either float type).
 
     Why a float compare: the int64 compare of the lane index made LLVM pack every mask of the window loop to
-    16-bit lanes and back (about 25 shuffles in a 120-instruction float32 window); with all compares at the
-    float width the masks stay as the compares produce them. The mask is the same either way."""
+    16-bit lanes and back (raster_fwd's float32 window loop: 124 instructions, 108 with this); with all compares
+    at the float width the masks stay as the compares produce them. The mask is the same either way."""
     return _i32_to_float(np.int32(lim), like)
 
 
