@@ -924,107 +924,139 @@ def _project_bwd_chunk(ch, n_chunks, means, quats, scales, w2c, R, cam, visible,
         g_quats[i, 3] = (dz - qz * dot) / qn
 
 
+#: Gaussians per block of :func:`project_bwd_pose`'s pose rows (lanes of :func:`_pose_rows_block`)
+POSE_BLOCK = 32
+# rows of the block scratch ``sc`` (each POSE_BLOCK long): inputs, then the 12 pose rows
+_B_M, _B_Q, _B_S, _B_G, _B_VIS, _B_OUT = 0, 3, 7, 10, 16, 17
+_B_ROWS = 29
+
+
+@njit(inline="always")
+def _at(lane, r):
+    """Index of ``lane`` in scratch row ``r`` of a pose block (a constant offset: POSE_BLOCK is compiled in)."""
+    return np.uint64(r * POSE_BLOCK) + lane
+
+
 @njit(inline="always", error_model="numpy")
-def _project_bwd_pose_one(i, means, quats, scales, w2c, cam, cst, g2d, g_pose):
-    """The pose rows of _project_bwd_chunk (``full`` false) for one visible Gaussian, with every matrix entry a
-    scalar: each is the expression the matrix helpers form, in their order (``_mm``: Σ_k A[r,k]·B[k,c] left to
-    right; the zero entries of J multiplied as there), so the rows are bit for bit the same. In small scratch
-    arrays the same arithmetic ran about 1.4× as long (``bench kernels``: 0.71; loads and stores LLVM could
-    not remove)."""
+def _pose_rows_block(sc, w2c, cam, cst):
+    """The pose rows of _project_bwd_chunk (``full`` false) for a block of POSE_BLOCK Gaussians held in the
+    scratch rows of ``sc``: mean (3 rows from _B_M), raw quaternion (4, _B_Q), scale (3, _B_S), the summed pair
+    columns u, v, a, b, c, z (6, _B_G), visible as 1 / 0 (_B_VIS); writes the 12 pose rows from _B_OUT (0 where
+    not visible). Every entry is the expression the matrix helpers form, in their order (``_mm``: Σ_k A[r,k]·B[k,c]
+    left to right; the zero entries of J multiplied as there), with every matrix entry a scalar, so the rows are
+    bit for bit the same.
+
+    Why blocks: one Gaussian at a time this is ~300 scalar operations, and across the map's arrays LLVM could not
+    vectorise the loop (its runtime alias checks between the (N, ·) arrays were too many). Here every load and
+    store is at a constant offset in one small array, the lane loop has a fixed trip count, and LLVM runs it
+    8 lanes wide (float32). Without ``fastmath`` nothing is contracted or reordered, so a lane's arithmetic is the
+    scalar code's. Lanes not visible may compute NaN (z ≤ 0); the select drops it (``error_model="numpy"``)."""
     fx, fy = cam[0], cam[1]
-    one, two, zero, half = cst[C_ONE], cst[C_TWO], cst[C_ZERO], cst[C_HALF]
+    lxp, lxn, lyp, lyn = cam[4], cam[5], cam[6], cam[7]
+    one, two, zero, half, eps2d = cst[C_ONE], cst[C_TWO], cst[C_ZERO], cst[C_HALF], cst[C_EPS2D]
     R00, R01, R02 = w2c[0, 0], w2c[0, 1], w2c[0, 2]
     R10, R11, R12 = w2c[1, 0], w2c[1, 1], w2c[1, 2]
     R20, R21, R22 = w2c[2, 0], w2c[2, 1], w2c[2, 2]
-    m0, m1, m2 = means[i, 0], means[i, 1], means[i, 2]
-    px = R00 * m0 + R01 * m1 + R02 * m2 + w2c[0, 3]
-    py = R10 * m0 + R11 * m1 + R12 * m2 + w2c[1, 3]
-    pz = R20 * m0 + R21 * m1 + R22 * m2 + w2c[2, 3]
-    _, qw, qx, qy, qz = _unit_quat(quats, i)
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = _quat_rotation(qw, qx, qy, qz, one, two)
-    s0, s1, s2 = scales[i, 0], scales[i, 1], scales[i, 2]
-    # M = Rq S
-    M00, M01, M02 = r00 * s0, r01 * s1, r02 * s2
-    M10, M11, M12 = r10 * s0, r11 * s1, r12 * s2
-    M20, M21, M22 = r20 * s0, r21 * s1, r22 * s2
-    # Σ = M Mᵀ (symmetric bit for bit: the same products in the same order)
-    S00 = M00 * M00 + M01 * M01 + M02 * M02
-    S01 = M00 * M10 + M01 * M11 + M02 * M12
-    S02 = M00 * M20 + M01 * M21 + M02 * M22
-    S11 = M10 * M10 + M11 * M11 + M12 * M12
-    S12 = M10 * M20 + M11 * M21 + M12 * M22
-    S22 = M20 * M20 + M21 * M21 + M22 * M22
-    # RS = R Σ
-    RS00 = R00 * S00 + R01 * S01 + R02 * S02
-    RS01 = R00 * S01 + R01 * S11 + R02 * S12
-    RS02 = R00 * S02 + R01 * S12 + R02 * S22
-    RS10 = R10 * S00 + R11 * S01 + R12 * S02
-    RS11 = R10 * S01 + R11 * S11 + R12 * S12
-    RS12 = R10 * S02 + R11 * S12 + R12 * S22
-    RS20 = R20 * S00 + R21 * S01 + R22 * S02
-    RS21 = R20 * S01 + R21 * S11 + R22 * S12
-    RS22 = R20 * S02 + R21 * S12 + R22 * S22
-    # Σ_c = RS Rᵀ
-    C00 = RS00 * R00 + RS01 * R01 + RS02 * R02
-    C01 = RS00 * R10 + RS01 * R11 + RS02 * R12
-    C02 = RS00 * R20 + RS01 * R21 + RS02 * R22
-    C10 = RS10 * R00 + RS11 * R01 + RS12 * R02
-    C11 = RS10 * R10 + RS11 * R11 + RS12 * R12
-    C12 = RS10 * R20 + RS11 * R21 + RS12 * R22
-    C20 = RS20 * R00 + RS21 * R01 + RS22 * R02
-    C21 = RS20 * R10 + RS21 * R11 + RS22 * R12
-    C22 = RS20 * R20 + RS21 * R21 + RS22 * R22
-    rz, rz2, tx, ty, x_in, y_in = _clamped_point(px, py, pz, cam, one)
-    J00, J01, J02 = fx * rz, zero, -fx * tx * rz2
-    J10, J11, J12 = zero, fy * rz, -fy * ty * rz2
-    # JS = J Σ_c
-    JS00 = J00 * C00 + J01 * C10 + J02 * C20
-    JS01 = J00 * C01 + J01 * C11 + J02 * C21
-    JS02 = J00 * C02 + J01 * C12 + J02 * C22
-    JS10 = J10 * C00 + J11 * C10 + J12 * C20
-    JS11 = J10 * C01 + J11 * C11 + J12 * C21
-    JS12 = J10 * C02 + J11 * C12 + J12 * C22
-    A = JS00 * J00 + JS01 * J01 + JS02 * J02 + cst[C_EPS2D]
-    B = JS00 * J10 + JS01 * J11 + JS02 * J12
-    C = JS10 * J10 + JS11 * J11 + JS12 * J12 + cst[C_EPS2D]
-    G00, G01, G10, G11 = _cov2d_grad(A, B, C, g2d[i, 2], g2d[i, 3], g2d[i, 4], half)
-    # G2J = G2 J
-    H00 = G00 * J00 + G01 * J10
-    H01 = G00 * J01 + G01 * J11
-    H02 = G00 * J02 + G01 * J12
-    H10 = G10 * J00 + G11 * J10
-    H11 = G10 * J01 + G11 * J11
-    H12 = G10 * J02 + G11 * J12
-    # dL/dΣ_c = Jᵀ G2J
-    K00 = J00 * H00 + J10 * H10
-    K01 = J00 * H01 + J10 * H11
-    K02 = J00 * H02 + J10 * H12
-    K10 = J01 * H00 + J11 * H10
-    K11 = J01 * H01 + J11 * H11
-    K12 = J01 * H02 + J11 * H12
-    K20 = J02 * H00 + J12 * H10
-    K21 = J02 * H01 + J12 * H11
-    K22 = J02 * H02 + J12 * H12
-    # dL/dJ = G2J Σ_c: the entries used below
-    gJ00 = H00 * C00 + H01 * C10 + H02 * C20
-    gJ02 = H00 * C02 + H01 * C12 + H02 * C22
-    gJ11 = H10 * C01 + H11 * C11 + H12 * C21
-    gJ12 = H10 * C02 + H11 * C12 + H12 * C22
-    gx, gy, gz = _camera_point_grad(g2d[i, 0], g2d[i, 1], g2d[i, 9], gJ00, gJ11, gJ02, gJ12,
-                                    fx, fy, px, py, tx, ty, rz, rz2, x_in, y_in, two)
-    # dL/dR = 2 gΣc R Σ: gR = K RS
-    g_pose[i, 0] = two * (K00 * RS00 + K01 * RS10 + K02 * RS20) + gx * m0
-    g_pose[i, 1] = two * (K00 * RS01 + K01 * RS11 + K02 * RS21) + gx * m1
-    g_pose[i, 2] = two * (K00 * RS02 + K01 * RS12 + K02 * RS22) + gx * m2
-    g_pose[i, 3] = two * (K10 * RS00 + K11 * RS10 + K12 * RS20) + gy * m0
-    g_pose[i, 4] = two * (K10 * RS01 + K11 * RS11 + K12 * RS21) + gy * m1
-    g_pose[i, 5] = two * (K10 * RS02 + K11 * RS12 + K12 * RS22) + gy * m2
-    g_pose[i, 6] = two * (K20 * RS00 + K21 * RS10 + K22 * RS20) + gz * m0
-    g_pose[i, 7] = two * (K20 * RS01 + K21 * RS11 + K22 * RS21) + gz * m1
-    g_pose[i, 8] = two * (K20 * RS02 + K21 * RS12 + K22 * RS22) + gz * m2
-    g_pose[i, 9] = gx
-    g_pose[i, 10] = gy
-    g_pose[i, 11] = gz
+    T0, T1, T2 = w2c[0, 3], w2c[1, 3], w2c[2, 3]
+    for lane in range(POSE_BLOCK):
+        li = np.uint64(lane)
+        m0, m1, m2 = sc[_at(li, _B_M)], sc[_at(li, _B_M + 1)], sc[_at(li, _B_M + 2)]
+        px = R00 * m0 + R01 * m1 + R02 * m2 + T0
+        py = R10 * m0 + R11 * m1 + R12 * m2 + T1
+        pz = R20 * m0 + R21 * m1 + R22 * m2 + T2
+        qw, qx, qy, qz = sc[_at(li, _B_Q)], sc[_at(li, _B_Q + 1)], sc[_at(li, _B_Q + 2)], sc[_at(li, _B_Q + 3)]
+        qn = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)          # _unit_quat
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = _quat_rotation(qw / qn, qx / qn, qy / qn, qz / qn, one, two)
+        s0, s1, s2 = sc[_at(li, _B_S)], sc[_at(li, _B_S + 1)], sc[_at(li, _B_S + 2)]
+        # M = Rq S
+        M00, M01, M02 = r00 * s0, r01 * s1, r02 * s2
+        M10, M11, M12 = r10 * s0, r11 * s1, r12 * s2
+        M20, M21, M22 = r20 * s0, r21 * s1, r22 * s2
+        # Σ = M Mᵀ (symmetric bit for bit: the same products in the same order)
+        S00 = M00 * M00 + M01 * M01 + M02 * M02
+        S01 = M00 * M10 + M01 * M11 + M02 * M12
+        S02 = M00 * M20 + M01 * M21 + M02 * M22
+        S11 = M10 * M10 + M11 * M11 + M12 * M12
+        S12 = M10 * M20 + M11 * M21 + M12 * M22
+        S22 = M20 * M20 + M21 * M21 + M22 * M22
+        # RS = R Σ
+        RS00 = R00 * S00 + R01 * S01 + R02 * S02
+        RS01 = R00 * S01 + R01 * S11 + R02 * S12
+        RS02 = R00 * S02 + R01 * S12 + R02 * S22
+        RS10 = R10 * S00 + R11 * S01 + R12 * S02
+        RS11 = R10 * S01 + R11 * S11 + R12 * S12
+        RS12 = R10 * S02 + R11 * S12 + R12 * S22
+        RS20 = R20 * S00 + R21 * S01 + R22 * S02
+        RS21 = R20 * S01 + R21 * S11 + R22 * S12
+        RS22 = R20 * S02 + R21 * S12 + R22 * S22
+        # Σ_c = RS Rᵀ
+        C00 = RS00 * R00 + RS01 * R01 + RS02 * R02
+        C01 = RS00 * R10 + RS01 * R11 + RS02 * R12
+        C02 = RS00 * R20 + RS01 * R21 + RS02 * R22
+        C10 = RS10 * R00 + RS11 * R01 + RS12 * R02
+        C11 = RS10 * R10 + RS11 * R11 + RS12 * R12
+        C12 = RS10 * R20 + RS11 * R21 + RS12 * R22
+        C20 = RS20 * R00 + RS21 * R01 + RS22 * R02
+        C21 = RS20 * R10 + RS21 * R11 + RS22 * R12
+        C22 = RS20 * R20 + RS21 * R21 + RS22 * R22
+        rz = one / pz                                                       # _clamped_point
+        rz2 = rz * rz
+        xr, yr = px * rz, py * rz
+        x_in = (xr >= -lxn) & (xr <= lxp)
+        y_in = (yr >= -lyn) & (yr <= lyp)
+        tx = pz * min(max(xr, -lxn), lxp)
+        ty = pz * min(max(yr, -lyn), lyp)
+        J00, J01, J02 = fx * rz, zero, -fx * tx * rz2
+        J10, J11, J12 = zero, fy * rz, -fy * ty * rz2
+        # JS = J Σ_c
+        JS00 = J00 * C00 + J01 * C10 + J02 * C20
+        JS01 = J00 * C01 + J01 * C11 + J02 * C21
+        JS02 = J00 * C02 + J01 * C12 + J02 * C22
+        JS10 = J10 * C00 + J11 * C10 + J12 * C20
+        JS11 = J10 * C01 + J11 * C11 + J12 * C21
+        JS12 = J10 * C02 + J11 * C12 + J12 * C22
+        A = JS00 * J00 + JS01 * J01 + JS02 * J02 + eps2d
+        Bc = JS00 * J10 + JS01 * J11 + JS02 * J12
+        C = JS10 * J10 + JS11 * J11 + JS12 * J12 + eps2d
+        G00, G01, G10, G11 = _cov2d_grad(A, Bc, C, sc[_at(li, _B_G + 2)], sc[_at(li, _B_G + 3)], sc[_at(li, _B_G + 4)], half)
+        # G2J = G2 J
+        H00 = G00 * J00 + G01 * J10
+        H01 = G00 * J01 + G01 * J11
+        H02 = G00 * J02 + G01 * J12
+        H10 = G10 * J00 + G11 * J10
+        H11 = G10 * J01 + G11 * J11
+        H12 = G10 * J02 + G11 * J12
+        # dL/dΣ_c = Jᵀ G2J
+        K00 = J00 * H00 + J10 * H10
+        K01 = J00 * H01 + J10 * H11
+        K02 = J00 * H02 + J10 * H12
+        K10 = J01 * H00 + J11 * H10
+        K11 = J01 * H01 + J11 * H11
+        K12 = J01 * H02 + J11 * H12
+        K20 = J02 * H00 + J12 * H10
+        K21 = J02 * H01 + J12 * H11
+        K22 = J02 * H02 + J12 * H12
+        # dL/dJ = G2J Σ_c: the entries used below
+        gJ00 = H00 * C00 + H01 * C10 + H02 * C20
+        gJ02 = H00 * C02 + H01 * C12 + H02 * C22
+        gJ11 = H10 * C01 + H11 * C11 + H12 * C21
+        gJ12 = H10 * C02 + H11 * C12 + H12 * C22
+        gx, gy, gz = _camera_point_grad(sc[_at(li, _B_G)], sc[_at(li, _B_G + 1)], sc[_at(li, _B_G + 5)], gJ00, gJ11, gJ02, gJ12,
+                                        fx, fy, px, py, tx, ty, rz, rz2, x_in, y_in, two)
+        vis = sc[_at(li, _B_VIS)] != zero
+        # dL/dR = 2 gΣc R Σ: gR = K RS
+        sc[_at(li, _B_OUT)] = (two * (K00 * RS00 + K01 * RS10 + K02 * RS20) + gx * m0) if vis else zero
+        sc[_at(li, _B_OUT + 1)] = (two * (K00 * RS01 + K01 * RS11 + K02 * RS21) + gx * m1) if vis else zero
+        sc[_at(li, _B_OUT + 2)] = (two * (K00 * RS02 + K01 * RS12 + K02 * RS22) + gx * m2) if vis else zero
+        sc[_at(li, _B_OUT + 3)] = (two * (K10 * RS00 + K11 * RS10 + K12 * RS20) + gy * m0) if vis else zero
+        sc[_at(li, _B_OUT + 4)] = (two * (K10 * RS01 + K11 * RS11 + K12 * RS21) + gy * m1) if vis else zero
+        sc[_at(li, _B_OUT + 5)] = (two * (K10 * RS02 + K11 * RS12 + K12 * RS22) + gy * m2) if vis else zero
+        sc[_at(li, _B_OUT + 6)] = (two * (K20 * RS00 + K21 * RS10 + K22 * RS20) + gz * m0) if vis else zero
+        sc[_at(li, _B_OUT + 7)] = (two * (K20 * RS01 + K21 * RS11 + K22 * RS21) + gz * m1) if vis else zero
+        sc[_at(li, _B_OUT + 8)] = (two * (K20 * RS02 + K21 * RS12 + K22 * RS22) + gz * m2) if vis else zero
+        sc[_at(li, _B_OUT + 9)] = gx if vis else zero
+        sc[_at(li, _B_OUT + 10)] = gy if vis else zero
+        sc[_at(li, _B_OUT + 11)] = gz if vis else zero
 
 
 N_POSE_CHUNKS = 64
@@ -1077,15 +1109,32 @@ def project_bwd_pose(means, quats, scales, w2c, cam, visible, cst, pair_grads, g
     Gaussians sums its pairs' u, v, a, b, c and z columns into g2d (as reduce_pairs does, in the same order;
     columns 5–8 are zeroed), then forms the per-Gaussian pose rows as project_bwd does (the means, quats and
     scales gradients are skipped) and their float64 chunk sums. One pass instead of a reduction kernel, the
-    projection backward and an (N, 12) sum. The pose rows by :func:`_project_bwd_pose_one` (scalars)."""
+    projection backward and an (N, 12) sum. The pose rows by :func:`_pose_rows_block`, POSE_BLOCK Gaussians at
+    a time (the chunk's last block padded with its first Gaussian, marked not visible, not stored)."""
     n = means.shape[0]
     n_chunks = pose_chunks(n)
-    zero = cst[C_ZERO]
+    zero, one = cst[C_ZERO], cst[C_ONE]
     for ch in prange(n_chunks):
-        for g in range(ch * n // n_chunks, (ch + 1) * n // n_chunks):
-            _reduce_pair_rows(g, pair_grads, g_offsets, g_pairs, g2d, False)
-            for k in range(12):
-                g_pose[g, k] = zero
-            if visible[g]:
-                _project_bwd_pose_one(g, means, quats, scales, w2c, cam, cst, g2d, g_pose)
+        sc = np.empty(_B_ROWS * POSE_BLOCK, means.dtype)
+        lo, hi = ch * n // n_chunks, (ch + 1) * n // n_chunks
+        for b0 in range(lo, hi, POSE_BLOCK):
+            nb = min(POSE_BLOCK, hi - b0)
+            for lane in range(POSE_BLOCK):
+                li = np.uint64(lane)
+                g = b0 + lane if lane < nb else b0
+                if lane < nb:
+                    _reduce_pair_rows(g, pair_grads, g_offsets, g_pairs, g2d, False)
+                for k in range(3):
+                    sc[_at(li, _B_M + k)] = means[g, k]
+                    sc[_at(li, _B_S + k)] = scales[g, k]
+                for k in range(4):
+                    sc[_at(li, _B_Q + k)] = quats[g, k]
+                for k in range(5):
+                    sc[_at(li, _B_G + k)] = g2d[g, k]
+                sc[_at(li, _B_G + 5)] = g2d[g, 9]
+                sc[_at(li, _B_VIS)] = one if (lane < nb and visible[g]) else zero
+            _pose_rows_block(sc, w2c, cam, cst)
+            for lane in range(nb):
+                for k in range(12):
+                    g_pose[b0 + lane, k] = sc[_at(np.uint64(lane), _B_OUT + k)]
         _sum_pose_rows(ch, n_chunks, g_pose, pose_sums)
