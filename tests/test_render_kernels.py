@@ -174,7 +174,7 @@ def test_pose_only_backward_matches_full_and_reference(w, h, n, seed, thr):
 
 
 @pytest.mark.parametrize("dtype", [np.float32, np.float64])
-@pytest.mark.parametrize("n", [0, 37, 900])
+@pytest.mark.parametrize("n", [0, 37, 900, 5000])   # 5000: chunks of 78, so two full blocks and a partial one
 def test_pose_only_projection_backward_folds_reduction_and_sum(dtype, n):
     """project_bwd_pose sums the pairs per Gaussian exactly as reduce_pairs does (bit for bit, columns 5-8
     zero), forms the same per-Gaussian pose rows as project_bwd (its scalar form against project_bwd's small
@@ -218,6 +218,51 @@ def test_pose_only_projection_backward_folds_reduction_and_sum(dtype, n):
         assert np.array_equal(sums.sum(0).astype(dtype), want.astype(dtype))
     if n:
         assert np.abs(want).max() > 0                 # the case exercises the gradient
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_projection_blocks_give_each_gaussian_the_record_it_gets_alone(dtype):
+    """project_fwd projects PROJ_BLOCK Gaussians at a time (padded blocks, 64 chunks): every Gaussian's record,
+    tile rectangle, visibility and extent are the ones a map of that Gaussian alone gets, bit for bit, for the
+    cases that leave the block's floating-point part as NaN or inf (behind the camera, before the near plane,
+    degenerate and huge scales, off-screen) as for ordinary ones."""
+    import torch
+
+    from rawslam_exp.bench.raster import make_scene
+    from rawslam_exp.engine.render import fast
+
+    tdt = torch.float32 if dtype == np.float32 else torch.float64
+    n, width, height = 3001, 64, 48                      # chunks of 46-47: one full block and a partial one
+    *inputs, K = make_scene(n, width, height, tdt, seed=5)
+    means, quats, scales = inputs[0].clone(), inputs[1].clone(), inputs[2].clone()
+    c2w = torch.linalg.inv(inputs[5].double())
+    to_world = lambda p: (c2w[:3, :3] @ torch.tensor(p, dtype=torch.float64) + c2w[:3, 3]).to(tdt)  # noqa: E731
+    odd = {0: ("mean", [0.0, 0.0, -1.0]), 33: ("mean", [0.0, 0.0, 0.005]), 70: ("mean", [50.0, 0.0, 1.0]),
+           101: ("mean", [0.0, 0.0, 0.0]), 140: ("scale", 0.0), 177: ("scale", 1e18), 230: ("quat", 1e-30)}
+    for i, (what, value) in odd.items():
+        if what == "mean":
+            means[i] = to_world(value)
+        elif what == "scale":
+            scales[i] = value
+        else:
+            quats[i] = value
+    m, q, s, o, _ = fast.numpy_inputs(means, quats, scales, inputs[3], inputs[4], dtype)
+    w2c = inputs[5].numpy().astype(dtype)
+    cam, cst = fast._cam_params(K, width, height, tdt), fast._consts(1 / 255, dtype)
+
+    def project(sl):
+        k = len(range(*sl.indices(n)))
+        out = (np.full((k, 7), np.nan, dtype), np.full((k, 4), -9, np.int32), np.ones(k, np.bool_),
+               np.full((k, 2), np.nan, dtype))
+        kn.project_fwd(m[sl], q[sl], s[sl], o[sl], w2c, cam, width, height, cst, *out)
+        return out
+
+    together = project(slice(None))
+    assert together[2].sum() > 2000 and not together[2][[0, 33, 70, 101]].any()
+    for i in [*odd, *range(1, n, 29), n - 1]:
+        alone = project(slice(i, i + 1))
+        for got, want in zip(together, alone):
+            assert np.array_equal(got[i], want[0], equal_nan=True), (i, got[i], want[0])
 
 
 # ---------------------------------------------------------------------------------------------------------

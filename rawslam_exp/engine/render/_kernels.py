@@ -160,53 +160,89 @@ def _quat_rotation(qw, qx, qy, qz, one, two):
             two * (qx * qz - qw * qy), two * (qy * qz + qw * qx), one - two * (qx * qx + qy * qy))
 
 
+# rows of project_fwd's block scratch (each PROJ_BLOCK long): inputs (mean 3, raw quaternion 4, scale 3), then
+# what the scalar pass takes: u, v, conic a, b, c, z, 3·sqrt(λ_max), near (1/0), det > 0 (1/0)
+_P_M, _P_Q, _P_S, _P_U, _P_V, _P_CA, _P_CB, _P_CC, _P_Z, _P_R3, _P_NEAR, _P_DET = 0, 3, 7, 10, 11, 12, 13, 14, 15, \
+    16, 17, 18
+_P_ROWS = 19
+PROJ_BLOCK = 32
+
+
+@njit(inline="always")
+def _pat(lane, r):
+    """Index of ``lane`` in row ``r`` of project_fwd's block scratch (a constant offset)."""
+    return np.uint64(r * PROJ_BLOCK) + lane
+
+
 @njit(parallel=True, cache=True, error_model="numpy")
 def project_fwd(means, quats, scales, opac, w2c, cam, width, height, cst, p2d, rect, visible, ext):
     """quat_scale_to_covar + world_to_cam + persp_proj + conic/radius + visibility + tile rectangle, and
-    the alpha ≥ threshold extent (``ellipse_extent``) in the same pass."""
+    the alpha ≥ threshold extent (``ellipse_extent``) in the same pass.
+
+    PROJ_BLOCK Gaussians at a time: their floating-point part for all lanes at once (:func:`_project_block`,
+    vectorised by LLVM as :func:`_pose_rows_block` is), then per Gaussian the tests, the integer rounding and the
+    stores (:func:`_project_store`), and the extent (its ``log`` is a libm call, which would stop the lane loop
+    vectorising). The outputs are those of the one-Gaussian-at-a-time loop it replaced bit for bit (``bench
+    kernels --against 2812a77``); that loop returned early behind the near plane and for det ≤ 0, and its
+    scalar code ran about twice as long."""
     n = means.shape[0]
-    fx, fy, cx, cy = cam[0], cam[1], cam[2], cam[3]
-    lxp, lxn, lyp, lyn = cam[4], cam[5], cam[6], cam[7]
     tw = (width + TILE - 1) // TILE
     th = (height + TILE - 1) // TILE
-    wf, hf = cam[8], cam[9]
-    one, two, zero = cst[C_ONE], cst[C_TWO], cst[C_ZERO]
     n_chunks = min(n, 64)
-    scratch = np.empty((n_chunks, 2, 3, 3), means.dtype)
     for ch in prange(n_chunks):
-        for i in range(ch * n // n_chunks, (ch + 1) * n // n_chunks):
-            _project_one(i, ch, means, quats, scales, w2c, cam, cst, p2d, rect, visible, scratch, tw, th)
-            _extent_one(i, p2d, opac, visible, cst, ext)
+        sc = np.empty(_P_ROWS * PROJ_BLOCK, means.dtype)
+        lo, hi = ch * n // n_chunks, (ch + 1) * n // n_chunks
+        for b0 in range(lo, hi, PROJ_BLOCK):
+            nb = min(PROJ_BLOCK, hi - b0)
+            for lane in range(PROJ_BLOCK):
+                li = np.uint64(lane)
+                g = b0 + lane if lane < nb else b0
+                for k in range(3):
+                    sc[_pat(li, _P_M + k)] = means[g, k]
+                    sc[_pat(li, _P_S + k)] = scales[g, k]
+                for k in range(4):
+                    sc[_pat(li, _P_Q + k)] = quats[g, k]
+            _project_block(sc, w2c, cam, cst)
+            for lane in range(nb):
+                i = b0 + lane
+                _project_store(i, sc, np.uint64(lane), cam, cst, p2d, rect, visible, tw, th)
+                _extent_one(i, p2d, opac, visible, cst, ext)
 
 
 @njit(inline="always", error_model="numpy")
-def _project_one(i, ch, means, quats, scales, w2c, cam, cst, p2d, rect, visible, scratch, tw, th):
+def _project_block(sc, w2c, cam, cst):
+    """The floating-point part of the projection for the PROJ_BLOCK Gaussians in ``sc``: world to camera, the
+    rotation of the normalised quaternion, M = R_wc·Rq·S, the perspective Jacobian with persp_proj's clamp,
+    cov2d = (J M)(J M)ᵀ + ε, its conic and 3·sqrt of its larger eigenvalue, every lane through the same
+    expressions (no ``fastmath``: nothing contracted or reordered). A lane behind the near plane or with det ≤ 0
+    may compute NaN or inf; its flag (near, det) drops it in :func:`_project_store`."""
     fx, fy, cx, cy = cam[0], cam[1], cam[2], cam[3]
     lxp, lxn, lyp, lyn = cam[4], cam[5], cam[6], cam[7]
-    wf, hf = cam[8], cam[9]
     one, two, zero = cst[C_ONE], cst[C_TWO], cst[C_ZERO]
-    if True:
-        visible[i] = False
-        rect[i, 0] = 0
-        rect[i, 1] = 0
-        rect[i, 2] = 0
-        rect[i, 3] = 0
-        for k in range(7):
-            p2d[i, k] = zero
-        px = w2c[0, 0] * means[i, 0] + w2c[0, 1] * means[i, 1] + w2c[0, 2] * means[i, 2] + w2c[0, 3]
-        py = w2c[1, 0] * means[i, 0] + w2c[1, 1] * means[i, 1] + w2c[1, 2] * means[i, 2] + w2c[1, 3]
-        pz = w2c[2, 0] * means[i, 0] + w2c[2, 1] * means[i, 1] + w2c[2, 2] * means[i, 2] + w2c[2, 3]
-        if not (pz > cst[C_NEAR]):
-            return
-        _, qw, qx, qy, qz = _unit_quat(quats, i)
-        Rq = scratch[ch, 0]
-        Rq[0, 0], Rq[0, 1], Rq[0, 2], Rq[1, 0], Rq[1, 1], Rq[1, 2], Rq[2, 0], Rq[2, 1], Rq[2, 2] = \
-            _quat_rotation(qw, qx, qy, qz, one, two)
+    near, eps2d, half, rclamp, three = cst[C_NEAR], cst[C_EPS2D], cst[C_HALF], cst[C_RCLAMP], cst[C_THREE]
+    W00, W01, W02, W03 = w2c[0, 0], w2c[0, 1], w2c[0, 2], w2c[0, 3]
+    W10, W11, W12, W13 = w2c[1, 0], w2c[1, 1], w2c[1, 2], w2c[1, 3]
+    W20, W21, W22, W23 = w2c[2, 0], w2c[2, 1], w2c[2, 2], w2c[2, 3]
+    for lane in range(PROJ_BLOCK):
+        li = np.uint64(lane)
+        m0, m1, m2 = sc[_pat(li, _P_M)], sc[_pat(li, _P_M + 1)], sc[_pat(li, _P_M + 2)]
+        px = W00 * m0 + W01 * m1 + W02 * m2 + W03
+        py = W10 * m0 + W11 * m1 + W12 * m2 + W13
+        pz = W20 * m0 + W21 * m1 + W22 * m2 + W23
+        qw, qx, qy, qz = sc[_pat(li, _P_Q)], sc[_pat(li, _P_Q + 1)], sc[_pat(li, _P_Q + 2)], sc[_pat(li, _P_Q + 3)]
+        qn = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)          # _unit_quat
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = _quat_rotation(qw / qn, qx / qn, qy / qn, qz / qn, one, two)
+        s0, s1, s2 = sc[_pat(li, _P_S)], sc[_pat(li, _P_S + 1)], sc[_pat(li, _P_S + 2)]
         # M = R_wc Rq S  (camera-frame factor of Σ_c = M Mᵀ)
-        Mc = scratch[ch, 1]
-        for r in range(3):
-            for c in range(3):
-                Mc[r, c] = (w2c[r, 0] * Rq[0, c] + w2c[r, 1] * Rq[1, c] + w2c[r, 2] * Rq[2, c]) * scales[i, c]
+        M00 = (W00 * r00 + W01 * r10 + W02 * r20) * s0
+        M01 = (W00 * r01 + W01 * r11 + W02 * r21) * s1
+        M02 = (W00 * r02 + W01 * r12 + W02 * r22) * s2
+        M10 = (W10 * r00 + W11 * r10 + W12 * r20) * s0
+        M11 = (W10 * r01 + W11 * r11 + W12 * r21) * s1
+        M12 = (W10 * r02 + W11 * r12 + W12 * r22) * s2
+        M20 = (W20 * r00 + W21 * r10 + W22 * r20) * s0
+        M21 = (W20 * r01 + W21 * r11 + W22 * r21) * s1
+        M22 = (W20 * r02 + W21 * r12 + W22 * r22) * s2
         rz = one / pz
         rz2 = rz * rz
         tx = pz * min(max(px * rz, -lxn), lxp)
@@ -214,41 +250,68 @@ def _project_one(i, ch, means, quats, scales, w2c, cam, cst, p2d, rect, visible,
         j00, j02 = fx * rz, -fx * tx * rz2
         j11, j12 = fy * rz, -fy * ty * rz2
         # rows of J M (2×3), then cov2d = (J M)(J M)ᵀ
-        a0 = j00 * Mc[0, 0] + j02 * Mc[2, 0]
-        a1 = j00 * Mc[0, 1] + j02 * Mc[2, 1]
-        a2 = j00 * Mc[0, 2] + j02 * Mc[2, 2]
-        b0 = j11 * Mc[1, 0] + j12 * Mc[2, 0]
-        b1 = j11 * Mc[1, 1] + j12 * Mc[2, 1]
-        b2 = j11 * Mc[1, 2] + j12 * Mc[2, 2]
-        A = a0 * a0 + a1 * a1 + a2 * a2 + cst[C_EPS2D]
+        a0 = j00 * M00 + j02 * M20
+        a1 = j00 * M01 + j02 * M21
+        a2 = j00 * M02 + j02 * M22
+        b0 = j11 * M10 + j12 * M20
+        b1 = j11 * M11 + j12 * M21
+        b2 = j11 * M12 + j12 * M22
+        A = a0 * a0 + a1 * a1 + a2 * a2 + eps2d
         B = a0 * b0 + a1 * b1 + a2 * b2
-        C = b0 * b0 + b1 * b1 + b2 * b2 + cst[C_EPS2D]
+        C = b0 * b0 + b1 * b1 + b2 * b2 + eps2d
         det = A * C - B * B
-        if not (det > zero):
-            return
-        m = cst[C_HALF] * (A + C)
-        v1 = m + math.sqrt(max(m * m - det, cst[C_RCLAMP]))
-        r3 = cst[C_THREE] * math.sqrt(v1)
-        # _ceil_int, not math.ceil (a libm call), within its bound; math.ceil beyond it and for NaN
-        p2d[i, 6] = _ceil_int(r3, cst) if r3 < cst[C_ILIM] else math.ceil(r3)
-        r = p2d[i, 6]
-        u = fx * px * rz + cx
-        v = fy * py * rz + cy
-        if not (r > zero and u + r > zero and u - r < wf and v + r > zero and v - r < hf):
-            p2d[i, 6] = zero
-            return
-        visible[i] = True
-        p2d[i, 0] = u
-        p2d[i, 1] = v
-        p2d[i, 2] = C / det
-        p2d[i, 3] = -B / det
-        p2d[i, 4] = A / det
-        p2d[i, 5] = pz
-        # _floor_int, not math.floor (a libm call per use): the results are clamped to the tile grid
-        rect[i, 0] = min(max(_floor_int((u - r) / cst[C_TILE], cst), 0), tw)
-        rect[i, 1] = min(max(_floor_int((u + r + cst[C_TILEM1]) / cst[C_TILE], cst), 0), tw)
-        rect[i, 2] = min(max(_floor_int((v - r) / cst[C_TILE], cst), 0), th)
-        rect[i, 3] = min(max(_floor_int((v + r + cst[C_TILEM1]) / cst[C_TILE], cst), 0), th)
+        m = half * (A + C)
+        v1 = m + math.sqrt(max(m * m - det, rclamp))
+        sc[_pat(li, _P_R3)] = three * math.sqrt(v1)
+        sc[_pat(li, _P_U)] = fx * px * rz + cx
+        sc[_pat(li, _P_V)] = fy * py * rz + cy
+        sc[_pat(li, _P_CA)] = C / det
+        sc[_pat(li, _P_CB)] = -B / det
+        sc[_pat(li, _P_CC)] = A / det
+        sc[_pat(li, _P_Z)] = pz
+        sc[_pat(li, _P_NEAR)] = one if pz > near else zero
+        sc[_pat(li, _P_DET)] = one if det > zero else zero
+
+
+@njit(inline="always", error_model="numpy")
+def _project_store(i, sc, li, cam, cst, p2d, rect, visible, tw, th):
+    """Gaussian i's record from lane ``li`` of a :func:`_project_block`: not visible with zero rows unless it is
+    in front of the near plane, its cov2d has det > 0, its integer radius is positive and its square reaches the
+    image; then the record and its tile rectangle."""
+    wf, hf = cam[8], cam[9]
+    zero = cst[C_ZERO]
+    visible[i] = False
+    rect[i, 0] = 0
+    rect[i, 1] = 0
+    rect[i, 2] = 0
+    rect[i, 3] = 0
+    for k in range(7):
+        p2d[i, k] = zero
+    if not (sc[_pat(li, _P_NEAR)] != zero):
+        return
+    if not (sc[_pat(li, _P_DET)] != zero):
+        return
+    r3 = sc[_pat(li, _P_R3)]
+    # _ceil_int, not math.ceil (a libm call), within its bound; math.ceil beyond it and for NaN
+    p2d[i, 6] = _ceil_int(r3, cst) if r3 < cst[C_ILIM] else math.ceil(r3)
+    r = p2d[i, 6]
+    u = sc[_pat(li, _P_U)]
+    v = sc[_pat(li, _P_V)]
+    if not (r > zero and u + r > zero and u - r < wf and v + r > zero and v - r < hf):
+        p2d[i, 6] = zero
+        return
+    visible[i] = True
+    p2d[i, 0] = u
+    p2d[i, 1] = v
+    p2d[i, 2] = sc[_pat(li, _P_CA)]
+    p2d[i, 3] = sc[_pat(li, _P_CB)]
+    p2d[i, 4] = sc[_pat(li, _P_CC)]
+    p2d[i, 5] = sc[_pat(li, _P_Z)]
+    # _floor_int, not math.floor (a libm call per use): the results are clamped to the tile grid
+    rect[i, 0] = min(max(_floor_int((u - r) / cst[C_TILE], cst), 0), tw)
+    rect[i, 1] = min(max(_floor_int((u + r + cst[C_TILEM1]) / cst[C_TILE], cst), 0), tw)
+    rect[i, 2] = min(max(_floor_int((v - r) / cst[C_TILE], cst), 0), th)
+    rect[i, 3] = min(max(_floor_int((v + r + cst[C_TILEM1]) / cst[C_TILE], cst), 0), th)
 
 
 @njit(cache=True, error_model="numpy")
