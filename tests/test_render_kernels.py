@@ -222,7 +222,7 @@ def test_pose_only_projection_backward_folds_reduction_and_sum(dtype, n):
 
 @pytest.mark.parametrize("dtype", [np.float32, np.float64])
 def test_projection_blocks_give_each_gaussian_the_record_it_gets_alone(dtype):
-    """project_fwd projects PROJ_BLOCK Gaussians at a time (padded blocks, 64 chunks): every Gaussian's record,
+    """project_fwd projects GAUSSIAN_BLOCK Gaussians at a time (padded blocks, 64 chunks): every Gaussian's record,
     tile rectangle, visibility and extent are the ones a map of that Gaussian alone gets, bit for bit, for the
     cases that leave the block's floating-point part as NaN or inf (behind the camera, before the near plane,
     degenerate and huge scales, off-screen) as for ordinary ones."""

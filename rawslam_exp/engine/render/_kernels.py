@@ -167,18 +167,60 @@ def _quat_rotation(qw, qx, qy, qz, one, two):
             two * (qx * qz - qw * qy), two * (qy * qz + qw * qx), one - two * (qx * qx + qy * qy))
 
 
-# rows of project_fwd's block scratch (each PROJ_BLOCK long): inputs (mean 3, raw quaternion 4, scale 3), then
-# what the scalar pass takes: u, v, conic a, b, c, z, 3·sqrt(λ_max), near (1/0), det > 0 (1/0)
-_P_M, _P_Q, _P_S, _P_U, _P_V, _P_CA, _P_CB, _P_CC, _P_Z, _P_R3, _P_NEAR, _P_DET = 0, 3, 7, 10, 11, 12, 13, 14, 15, \
-    16, 17, 18
+# the block kernels' input rows (each GAUSSIAN_BLOCK long): mean 3, raw quaternion 4, scale 3
+_G_M, _G_Q, _G_S = 0, 3, 7
+# project_fwd's rows after them: what the scalar pass takes: u, v, conic a, b, c, z, 3·sqrt(λ_max), near (1/0),
+# det > 0 (1/0)
+_P_U, _P_V, _P_CA, _P_CB, _P_CC, _P_Z, _P_R3, _P_NEAR, _P_DET = 10, 11, 12, 13, 14, 15, 16, 17, 18
 _P_ROWS = 19
-PROJ_BLOCK = 32
+#: Gaussians per block of the projection kernels' lane loops (:func:`_project_block`, :func:`_pose_rows_block`)
+GAUSSIAN_BLOCK = 32
 
 
 @njit(inline="always")
-def _pat(lane, r):
-    """Index of ``lane`` in row ``r`` of project_fwd's block scratch (a constant offset)."""
-    return np.uint64(r * PROJ_BLOCK) + lane
+def _at(lane, r):
+    """Index of ``lane`` in row ``r`` of a block scratch array (a constant offset: GAUSSIAN_BLOCK is compiled in)."""
+    return np.uint64(r * GAUSSIAN_BLOCK) + lane
+
+
+@njit(inline="always", error_model="numpy")
+def _unit_rotation(qw, qx, qy, qz, one, two):
+    """The rotation matrix (row-major) of an unnormalised quaternion: :func:`_unit_quat`'s normalisation, then
+    :func:`_quat_rotation` (the block kernels' lanes)."""
+    qn = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+    return _quat_rotation(qw / qn, qx / qn, qy / qn, qz / qn, one, two)
+
+
+@njit(inline="always", error_model="numpy")
+def _lane_inputs(sc, li, W, one, two):
+    """Lane ``li`` of a block (input rows _G_M, _G_Q, _G_S): its mean, the camera-frame point W·m + t (``W`` the
+    rows of w2c[:3] as a 12-tuple, each sum left to right), the rotation of its quaternion and its scale."""
+    m0, m1, m2 = sc[_at(li, _G_M)], sc[_at(li, _G_M + 1)], sc[_at(li, _G_M + 2)]
+    px = W[0] * m0 + W[1] * m1 + W[2] * m2 + W[3]
+    py = W[4] * m0 + W[5] * m1 + W[6] * m2 + W[7]
+    pz = W[8] * m0 + W[9] * m1 + W[10] * m2 + W[11]
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = _unit_rotation(
+        sc[_at(li, _G_Q)], sc[_at(li, _G_Q + 1)], sc[_at(li, _G_Q + 2)], sc[_at(li, _G_Q + 3)], one, two)
+    # one flat tuple: a nested one broke numba's parfor array analysis (an assertion) inside the prange
+    return (m0, m1, m2, px, py, pz, r00, r01, r02, r10, r11, r12, r20, r21, r22,
+            sc[_at(li, _G_S)], sc[_at(li, _G_S + 1)], sc[_at(li, _G_S + 2)])
+
+
+@njit(inline="always")
+def _gather_inputs(sc, li, g, means, quats, scales):
+    """Gaussian g's mean, quaternion and scale into lane ``li`` of a block's input rows."""
+    for k in range(3):
+        sc[_at(li, _G_M + k)] = means[g, k]
+        sc[_at(li, _G_S + k)] = scales[g, k]
+    for k in range(4):
+        sc[_at(li, _G_Q + k)] = quats[g, k]
+
+
+@njit(inline="always")
+def _w2c_rows(w2c):
+    """w2c[:3] as a 12-tuple, row-major (what :func:`_lane_inputs` takes)."""
+    return (w2c[0, 0], w2c[0, 1], w2c[0, 2], w2c[0, 3], w2c[1, 0], w2c[1, 1], w2c[1, 2], w2c[1, 3],
+            w2c[2, 0], w2c[2, 1], w2c[2, 2], w2c[2, 3])
 
 
 @njit(parallel=True, cache=True, error_model="numpy")
@@ -186,7 +228,7 @@ def project_fwd(means, quats, scales, opac, w2c, cam, width, height, cst, p2d, r
     """quat_scale_to_covar + world_to_cam + persp_proj + conic/radius + visibility + tile rectangle, and
     the alpha ≥ threshold extent (``ellipse_extent``) in the same pass.
 
-    PROJ_BLOCK Gaussians at a time: their floating-point part for all lanes at once (:func:`_project_block`,
+    GAUSSIAN_BLOCK Gaussians at a time: their floating-point part for all lanes at once (:func:`_project_block`,
     vectorised by LLVM as :func:`_pose_rows_block` is), then per Gaussian the tests, the integer rounding and the
     stores (:func:`_project_store`), and the extent (its ``log`` is a libm call, which would stop the lane loop
     vectorising). The outputs are those of the one-Gaussian-at-a-time loop it replaced bit for bit (``bench
@@ -197,18 +239,14 @@ def project_fwd(means, quats, scales, opac, w2c, cam, width, height, cst, p2d, r
     th = (height + TILE - 1) // TILE
     n_chunks = min(n, 64)
     for ch in prange(n_chunks):
-        sc = np.empty(_P_ROWS * PROJ_BLOCK, means.dtype)
+        sc = np.empty(_P_ROWS * GAUSSIAN_BLOCK, means.dtype)
         lo, hi = ch * n // n_chunks, (ch + 1) * n // n_chunks
-        for b0 in range(lo, hi, PROJ_BLOCK):
-            nb = min(PROJ_BLOCK, hi - b0)
-            for lane in range(PROJ_BLOCK):
+        for b0 in range(lo, hi, GAUSSIAN_BLOCK):
+            nb = min(GAUSSIAN_BLOCK, hi - b0)
+            for lane in range(GAUSSIAN_BLOCK):
                 li = np.uint64(lane)
                 g = b0 + lane if lane < nb else b0
-                for k in range(3):
-                    sc[_pat(li, _P_M + k)] = means[g, k]
-                    sc[_pat(li, _P_S + k)] = scales[g, k]
-                for k in range(4):
-                    sc[_pat(li, _P_Q + k)] = quats[g, k]
+                _gather_inputs(sc, li, g, means, quats, scales)
             _project_block(sc, w2c, cam, cst)
             for lane in range(nb):
                 i = b0 + lane
@@ -218,7 +256,7 @@ def project_fwd(means, quats, scales, opac, w2c, cam, width, height, cst, p2d, r
 
 @njit(inline="always", error_model="numpy")
 def _project_block(sc, w2c, cam, cst):
-    """The floating-point part of the projection for the PROJ_BLOCK Gaussians in ``sc``: world to camera, the
+    """The floating-point part of the projection for the GAUSSIAN_BLOCK Gaussians in ``sc``: world to camera, the
     rotation of the normalised quaternion, M = R_wc·Rq·S, the perspective Jacobian with persp_proj's clamp,
     cov2d = (J M)(J M)ᵀ + ε, its conic and 3·sqrt of its larger eigenvalue, every lane through the same
     expressions (no ``fastmath``: nothing contracted or reordered). A lane behind the near plane or with det ≤ 0
@@ -227,19 +265,12 @@ def _project_block(sc, w2c, cam, cst):
     lxp, lxn, lyp, lyn = cam[4], cam[5], cam[6], cam[7]
     one, two, zero = cst[C_ONE], cst[C_TWO], cst[C_ZERO]
     near, eps2d, half, rclamp, three = cst[C_NEAR], cst[C_EPS2D], cst[C_HALF], cst[C_RCLAMP], cst[C_THREE]
-    W00, W01, W02, W03 = w2c[0, 0], w2c[0, 1], w2c[0, 2], w2c[0, 3]
-    W10, W11, W12, W13 = w2c[1, 0], w2c[1, 1], w2c[1, 2], w2c[1, 3]
-    W20, W21, W22, W23 = w2c[2, 0], w2c[2, 1], w2c[2, 2], w2c[2, 3]
-    for lane in range(PROJ_BLOCK):
+    W = _w2c_rows(w2c)
+    W00, W01, W02, _, W10, W11, W12, _, W20, W21, W22, _ = W
+    for lane in range(GAUSSIAN_BLOCK):
         li = np.uint64(lane)
-        m0, m1, m2 = sc[_pat(li, _P_M)], sc[_pat(li, _P_M + 1)], sc[_pat(li, _P_M + 2)]
-        px = W00 * m0 + W01 * m1 + W02 * m2 + W03
-        py = W10 * m0 + W11 * m1 + W12 * m2 + W13
-        pz = W20 * m0 + W21 * m1 + W22 * m2 + W23
-        qw, qx, qy, qz = sc[_pat(li, _P_Q)], sc[_pat(li, _P_Q + 1)], sc[_pat(li, _P_Q + 2)], sc[_pat(li, _P_Q + 3)]
-        qn = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)          # _unit_quat
-        r00, r01, r02, r10, r11, r12, r20, r21, r22 = _quat_rotation(qw / qn, qx / qn, qy / qn, qz / qn, one, two)
-        s0, s1, s2 = sc[_pat(li, _P_S)], sc[_pat(li, _P_S + 1)], sc[_pat(li, _P_S + 2)]
+        (_, _, _, px, py, pz, r00, r01, r02, r10, r11, r12, r20, r21, r22,
+         s0, s1, s2) = _lane_inputs(sc, li, W, one, two)
         # M = R_wc Rq S  (camera-frame factor of Σ_c = M Mᵀ)
         M00 = (W00 * r00 + W01 * r10 + W02 * r20) * s0
         M01 = (W00 * r01 + W01 * r11 + W02 * r21) * s1
@@ -269,15 +300,15 @@ def _project_block(sc, w2c, cam, cst):
         det = A * C - B * B
         m = half * (A + C)
         v1 = m + math.sqrt(max(m * m - det, rclamp))
-        sc[_pat(li, _P_R3)] = three * math.sqrt(v1)
-        sc[_pat(li, _P_U)] = fx * px * rz + cx
-        sc[_pat(li, _P_V)] = fy * py * rz + cy
-        sc[_pat(li, _P_CA)] = C / det
-        sc[_pat(li, _P_CB)] = -B / det
-        sc[_pat(li, _P_CC)] = A / det
-        sc[_pat(li, _P_Z)] = pz
-        sc[_pat(li, _P_NEAR)] = one if pz > near else zero
-        sc[_pat(li, _P_DET)] = one if det > zero else zero
+        sc[_at(li, _P_R3)] = three * math.sqrt(v1)
+        sc[_at(li, _P_U)] = fx * px * rz + cx
+        sc[_at(li, _P_V)] = fy * py * rz + cy
+        sc[_at(li, _P_CA)] = C / det
+        sc[_at(li, _P_CB)] = -B / det
+        sc[_at(li, _P_CC)] = A / det
+        sc[_at(li, _P_Z)] = pz
+        sc[_at(li, _P_NEAR)] = one if pz > near else zero
+        sc[_at(li, _P_DET)] = one if det > zero else zero
 
 
 @njit(inline="always", error_model="numpy")
@@ -294,26 +325,26 @@ def _project_store(i, sc, li, cam, cst, p2d, rect, visible, tw, th):
     rect[i, 3] = 0
     for k in range(7):
         p2d[i, k] = zero
-    if not (sc[_pat(li, _P_NEAR)] != zero):
+    if not (sc[_at(li, _P_NEAR)] != zero):
         return
-    if not (sc[_pat(li, _P_DET)] != zero):
+    if not (sc[_at(li, _P_DET)] != zero):
         return
-    r3 = sc[_pat(li, _P_R3)]
+    r3 = sc[_at(li, _P_R3)]
     # _ceil_int, not math.ceil (a libm call), within its bound; math.ceil beyond it and for NaN
     p2d[i, 6] = _ceil_int(r3, cst) if r3 < cst[C_ILIM] else math.ceil(r3)
     r = p2d[i, 6]
-    u = sc[_pat(li, _P_U)]
-    v = sc[_pat(li, _P_V)]
+    u = sc[_at(li, _P_U)]
+    v = sc[_at(li, _P_V)]
     if not (r > zero and u + r > zero and u - r < wf and v + r > zero and v - r < hf):
         p2d[i, 6] = zero
         return
     visible[i] = True
     p2d[i, 0] = u
     p2d[i, 1] = v
-    p2d[i, 2] = sc[_pat(li, _P_CA)]
-    p2d[i, 3] = sc[_pat(li, _P_CB)]
-    p2d[i, 4] = sc[_pat(li, _P_CC)]
-    p2d[i, 5] = sc[_pat(li, _P_Z)]
+    p2d[i, 2] = sc[_at(li, _P_CA)]
+    p2d[i, 3] = sc[_at(li, _P_CB)]
+    p2d[i, 4] = sc[_at(li, _P_CC)]
+    p2d[i, 5] = sc[_at(li, _P_Z)]
     # _floor_int, not math.floor (a libm call per use): the results are clamped to the tile grid
     rect[i, 0] = min(max(_floor_int((u - r) / cst[C_TILE], cst), 0), tw)
     rect[i, 1] = min(max(_floor_int((u + r + cst[C_TILEM1]) / cst[C_TILE], cst), 0), tw)
@@ -994,23 +1025,15 @@ def _project_bwd_chunk(ch, n_chunks, means, quats, scales, w2c, R, cam, visible,
         g_quats[i, 3] = (dz - qz * dot) / qn
 
 
-#: Gaussians per block of :func:`project_bwd_pose`'s pose rows (lanes of :func:`_pose_rows_block`)
-POSE_BLOCK = 32
-# rows of the block scratch ``sc`` (each POSE_BLOCK long): inputs, then the 12 pose rows
-_B_M, _B_Q, _B_S, _B_G, _B_VIS, _B_OUT = 0, 3, 7, 10, 16, 17
+# project_bwd_pose's rows after the inputs: the summed pair columns u, v, a, b, c, z, visible (1/0), the 12 pose rows
+_B_G, _B_VIS, _B_OUT = 10, 16, 17
 _B_ROWS = 29
-
-
-@njit(inline="always")
-def _at(lane, r):
-    """Index of ``lane`` in scratch row ``r`` of a pose block (a constant offset: POSE_BLOCK is compiled in)."""
-    return np.uint64(r * POSE_BLOCK) + lane
 
 
 @njit(inline="always", error_model="numpy")
 def _pose_rows_block(sc, w2c, cam, cst):
-    """The pose rows of _project_bwd_chunk (``full`` false) for a block of POSE_BLOCK Gaussians held in the
-    scratch rows of ``sc``: mean (3 rows from _B_M), raw quaternion (4, _B_Q), scale (3, _B_S), the summed pair
+    """The pose rows of _project_bwd_chunk (``full`` false) for a block of GAUSSIAN_BLOCK Gaussians held in the
+    scratch rows of ``sc``: mean (3 rows from _G_M), raw quaternion (4, _G_Q), scale (3, _G_S), the summed pair
     columns u, v, a, b, c, z (6, _B_G), visible as 1 / 0 (_B_VIS); writes the 12 pose rows from _B_OUT (0 where
     not visible). Every entry is the expression the matrix helpers form, in their order (``_mm``: Σ_k A[r,k]·B[k,c]
     left to right; the zero entries of J multiplied as there), with every matrix entry a scalar, so the rows are
@@ -1024,20 +1047,12 @@ def _pose_rows_block(sc, w2c, cam, cst):
     fx, fy = cam[0], cam[1]
     lxp, lxn, lyp, lyn = cam[4], cam[5], cam[6], cam[7]
     one, two, zero, half, eps2d = cst[C_ONE], cst[C_TWO], cst[C_ZERO], cst[C_HALF], cst[C_EPS2D]
-    R00, R01, R02 = w2c[0, 0], w2c[0, 1], w2c[0, 2]
-    R10, R11, R12 = w2c[1, 0], w2c[1, 1], w2c[1, 2]
-    R20, R21, R22 = w2c[2, 0], w2c[2, 1], w2c[2, 2]
-    T0, T1, T2 = w2c[0, 3], w2c[1, 3], w2c[2, 3]
-    for lane in range(POSE_BLOCK):
+    W = _w2c_rows(w2c)
+    R00, R01, R02, _, R10, R11, R12, _, R20, R21, R22, _ = W
+    for lane in range(GAUSSIAN_BLOCK):
         li = np.uint64(lane)
-        m0, m1, m2 = sc[_at(li, _B_M)], sc[_at(li, _B_M + 1)], sc[_at(li, _B_M + 2)]
-        px = R00 * m0 + R01 * m1 + R02 * m2 + T0
-        py = R10 * m0 + R11 * m1 + R12 * m2 + T1
-        pz = R20 * m0 + R21 * m1 + R22 * m2 + T2
-        qw, qx, qy, qz = sc[_at(li, _B_Q)], sc[_at(li, _B_Q + 1)], sc[_at(li, _B_Q + 2)], sc[_at(li, _B_Q + 3)]
-        qn = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)          # _unit_quat
-        r00, r01, r02, r10, r11, r12, r20, r21, r22 = _quat_rotation(qw / qn, qx / qn, qy / qn, qz / qn, one, two)
-        s0, s1, s2 = sc[_at(li, _B_S)], sc[_at(li, _B_S + 1)], sc[_at(li, _B_S + 2)]
+        (m0, m1, m2, px, py, pz, r00, r01, r02, r10, r11, r12, r20, r21, r22,
+         s0, s1, s2) = _lane_inputs(sc, li, W, one, two)
         # M = Rq S
         M00, M01, M02 = r00 * s0, r01 * s1, r02 * s2
         M10, M11, M12 = r10 * s0, r11 * s1, r12 * s2
@@ -1179,26 +1194,22 @@ def project_bwd_pose(means, quats, scales, w2c, cam, visible, cst, pair_grads, g
     Gaussians sums its pairs' u, v, a, b, c and z columns into g2d (as reduce_pairs does, in the same order;
     columns 5–8 are zeroed), then forms the per-Gaussian pose rows as project_bwd does (the means, quats and
     scales gradients are skipped) and their float64 chunk sums. One pass instead of a reduction kernel, the
-    projection backward and an (N, 12) sum. The pose rows by :func:`_pose_rows_block`, POSE_BLOCK Gaussians at
+    projection backward and an (N, 12) sum. The pose rows by :func:`_pose_rows_block`, GAUSSIAN_BLOCK Gaussians at
     a time (the chunk's last block padded with its first Gaussian, marked not visible, not stored)."""
     n = means.shape[0]
     n_chunks = pose_chunks(n)
     zero, one = cst[C_ZERO], cst[C_ONE]
     for ch in prange(n_chunks):
-        sc = np.empty(_B_ROWS * POSE_BLOCK, means.dtype)
+        sc = np.empty(_B_ROWS * GAUSSIAN_BLOCK, means.dtype)
         lo, hi = ch * n // n_chunks, (ch + 1) * n // n_chunks
-        for b0 in range(lo, hi, POSE_BLOCK):
-            nb = min(POSE_BLOCK, hi - b0)
-            for lane in range(POSE_BLOCK):
+        for b0 in range(lo, hi, GAUSSIAN_BLOCK):
+            nb = min(GAUSSIAN_BLOCK, hi - b0)
+            for lane in range(GAUSSIAN_BLOCK):
                 li = np.uint64(lane)
                 g = b0 + lane if lane < nb else b0
                 if lane < nb:
                     _reduce_pair_rows(g, pair_grads, g_offsets, g_pairs, g2d, False)
-                for k in range(3):
-                    sc[_at(li, _B_M + k)] = means[g, k]
-                    sc[_at(li, _B_S + k)] = scales[g, k]
-                for k in range(4):
-                    sc[_at(li, _B_Q + k)] = quats[g, k]
+                _gather_inputs(sc, li, g, means, quats, scales)
                 for k in range(5):
                     sc[_at(li, _B_G + k)] = g2d[g, k]
                 sc[_at(li, _B_G + 5)] = g2d[g, 9]
