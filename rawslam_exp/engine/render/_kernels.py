@@ -23,9 +23,10 @@ vectorising).
 The per-Gaussian projection maths (``project_fwd`` and the pose rows of ``project_bwd_pose``) runs 32 Gaussians
 at a time (:func:`_project_block`, :func:`_pose_rows_block`): gathered into one small scratch array, every
 expression in a lane loop of fixed trip count, read and written at constant offsets. One Gaussian at a time,
-LLVM left the ~300 operations scalar (its remark: too many runtime alias checks between the (N, ·) arrays); in
-blocks it runs them 8 lanes wide, with no ``fastmath``, so each lane computes what the scalar code computed, bit
-for bit, in about half the time (``bench kernels``: 0.54× and 0.52×, 2026-12-25).
+LLVM left the ~300 operations scalar (its remarks: array bounds it could not identify, or, with the map in
+structure-of-arrays form, too many runtime alias checks between the arrays); in blocks it runs them 8 lanes
+wide, with no ``fastmath``, so each lane computes what the scalar code computed, bit for bit, in about half the
+time (``bench kernels``: 0.54× and 0.52×, 2026-12-25).
 """
 from __future__ import annotations
 
