@@ -2,7 +2,7 @@
 tree's, in one process, on the tracking renders of a real run, with every output compared bit for bit.
 
 Why in one process: on the shared VMs this project is measured on, a run's speed drifts by up to 2× within
-minutes (README, "Benchmarks"), so `bench slam` runs of two commits one after the other cannot resolve a kernel
+minutes (`docs/benchmarks.md`), so `bench slam` runs of two commits one after the other cannot resolve a kernel
 change of 5–15 %. Here both versions run the same inputs in alternating order, a few milliseconds apart.
 
 How: a `bench slam` run of ``ours_hdr`` (default size, ``--frames``) keeps the inputs of every ``--every``-th

@@ -8,7 +8,7 @@ cache before the clock starts), measured for both methods in one invocation so t
 machine that speeds up or slows down over the invocation affects both alike); the summary is each method's
 median FPS and the median of the per-round ours/vanilla ratios (each round's two runs are adjacent in time).
 On a shared VM a single run's FPS moved by up to 2.5× within minutes (0.76–1.86 FPS for one commit on
-2026-12-20; README, "Benchmarks").
+2026-12-20; `docs/benchmarks.md`).
 
 ``--interleave``: the methods in lockstep instead, one frame each in turn (:func:`measure_interleaved`), so the
 host's drift reaches both within a frame of each other; each round is one interleaved pair, and ``--repeats``

@@ -20,10 +20,10 @@ records ~60 small ops on a 14,400-pixel image. Here:
 The kernel and analytic gradients differ from autograd's in the last float32 bits, and the tracking loop's
 convergence test (``|tau| < 1e-4``) can turn that into a different iteration count, so a trajectory moves by
 float noise (a fixed 30-frame ``ours_hdr`` run moved by up to 1.7 mm with the analytic backward); the ATE over
-seeds is what stays (README, "Speed"). The readable functions stay the definitions: ``tests/test_fused_loss.py``
-checks values and gradients of every backward against them in float64 (masks, both bit depths, both loss types,
-both normalisations, SSIM on/off, clamp on/off), the autograd one's bit-identity and the kernel's closeness in
-float32. Images are single (3, H, W) frames here (the readable functions also take batches).
+seeds is what stays (``docs/benchmarks.md``, 2026-12-19). The readable functions stay the definitions:
+``tests/test_fused_loss.py`` checks values and gradients of every backward against them in float64 (masks, both
+bit depths, both loss types, both normalisations, SSIM on/off, clamp on/off), the autograd one's bit-identity and
+the kernel's closeness in float32. Images are single (3, H, W) frames here (the readable functions also take batches).
 """
 from __future__ import annotations
 

@@ -486,9 +486,10 @@ _U2, _U3, _U4, _U5, _U6 = (np.uint64(k * SROW) for k in range(2, 7))
 _M255 = np.uint64(TILE_PIX - 1)
 
 
-#: numba CPU names where raster_fwd's 16-lane window was measured faster (README, "Benchmarks"). Not on other
-#: AVX-512 targets: LLVM's Intel tunings prefer 256-bit vectors, so 16 lanes would be two registers per window,
-#: the shape that took 1.32× as long with AVX2 code; `znver4`'s 512-bit units are double-pumped and unmeasured.
+#: numba CPU names where raster_fwd's 16-lane window was measured faster (`docs/benchmarks.md`, "The forward's
+#: lane width"). Not on other AVX-512 targets: LLVM's Intel tunings prefer 256-bit vectors, so 16 lanes would be
+#: two registers per window, the shape that took 1.32× as long with AVX2 code; `znver4`'s 512-bit units are
+#: double-pumped and unmeasured.
 FWD_16_LANE_CPUS = ("znver5",)
 
 
