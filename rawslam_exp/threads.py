@@ -17,9 +17,9 @@ torch's ``libgomp.so.1`` matches the soname of the system copy already loaded, s
 passive waiting, every parallel region paid the sleeping worker's wake-up (48–67 µs in a microbenchmark on the
 2-core VMs here), and a SLAM iteration opens about eight (four numba kernels, four torch ops). In ``bench slam``
 and ``bench raster`` processes alternated on a quiet VM (``docs/benchmarks.md``, "The OpenMP wait") the spinning
-wait was faster in 15 of 17 comparisons at the default size (one ABBA pair 0.99, one interleaved pair a tie) and in 4 of 4
-ABBA pairs at the smoke size (slower in that interleaved pair's smoke rounds), with the same ATE to the last
-digit."""
+wait was faster in 15 of 17 comparisons at the default size (one ABBA pair 0.99, one interleaved pair a tie) and
+in 4 of 4 ABBA pairs at the smoke size (slower in that interleaved pair's smoke rounds), with the same ATE to the
+last digit."""
 from __future__ import annotations
 
 import os

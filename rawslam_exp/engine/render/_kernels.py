@@ -1105,7 +1105,8 @@ def _pose_rows_block(sc, w2c, cam, cst):
         A = JS00 * J00 + JS01 * J01 + JS02 * J02 + eps2d
         Bc = JS00 * J10 + JS01 * J11 + JS02 * J12
         C = JS10 * J10 + JS11 * J11 + JS12 * J12 + eps2d
-        G00, G01, G10, G11 = _cov2d_grad(A, Bc, C, sc[_at(li, _B_G + 2)], sc[_at(li, _B_G + 3)], sc[_at(li, _B_G + 4)], half)
+        G00, G01, G10, G11 = _cov2d_grad(A, Bc, C, sc[_at(li, _B_G + 2)], sc[_at(li, _B_G + 3)],
+                                         sc[_at(li, _B_G + 4)], half)
         # G2J = G2 J
         H00 = G00 * J00 + G01 * J10
         H01 = G00 * J01 + G01 * J11
@@ -1128,8 +1129,8 @@ def _pose_rows_block(sc, w2c, cam, cst):
         gJ02 = H00 * C02 + H01 * C12 + H02 * C22
         gJ11 = H10 * C01 + H11 * C11 + H12 * C21
         gJ12 = H10 * C02 + H11 * C12 + H12 * C22
-        gx, gy, gz = _camera_point_grad(sc[_at(li, _B_G)], sc[_at(li, _B_G + 1)], sc[_at(li, _B_G + 5)], gJ00, gJ11, gJ02, gJ12,
-                                        fx, fy, px, py, tx, ty, rz, rz2, x_in, y_in, two)
+        gx, gy, gz = _camera_point_grad(sc[_at(li, _B_G)], sc[_at(li, _B_G + 1)], sc[_at(li, _B_G + 5)],
+                                        gJ00, gJ11, gJ02, gJ12, fx, fy, px, py, tx, ty, rz, rz2, x_in, y_in, two)
         vis = sc[_at(li, _B_VIS)] != zero
         # dL/dR = 2 gΣc R Σ: gR = K RS
         sc[_at(li, _B_OUT)] = (two * (K00 * RS00 + K01 * RS10 + K02 * RS20) + gx * m0) if vis else zero
